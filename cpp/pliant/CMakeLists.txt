@@ -1,0 +1,6 @@
+add_subdirectory(common)
+add_subdirectory(mesh)
+add_subdirectory(fem)
+add_subdirectory(energies)
+add_subdirectory(linalg)
+add_subdirectory(solvers)

@@ -1,0 +1,1 @@
+target_sources(pliant_core PRIVATE types.hpp errors.hpp timer.hpp)

@@ -1,0 +1,142 @@
+#include "neo_hookean_energy.hpp"
+
+#include <pliant/common/errors.hpp>
+#include <pliant/fem/neo_hookean.hpp>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace pliant {
+
+NeoHookeanEnergy::NeoHookeanEnergy(std::shared_ptr<const TetMesh> mesh, const Material& material)
+    : mesh_(std::move(mesh)), material_(material) {
+  if (!mesh_) throw_invalid("NeoHookeanEnergy: mesh is null");
+  material_.validate();
+  mu_ = material_.mu();
+  lambda_ = material_.lame_lambda();
+  const auto& X = mesh_->rest_positions();
+  const auto& T = mesh_->tets();
+  shapes_.reserve(static_cast<size_t>(mesh_->num_tets()));
+  dFdx_.reserve(static_cast<size_t>(mesh_->num_tets()));
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    shapes_.emplace_back(X.row(T(e, 0)).transpose(), X.row(T(e, 1)).transpose(), X.row(T(e, 2)).transpose(),
+                         X.row(T(e, 3)).transpose());
+    dFdx_.push_back(shapes_.back().dF_dx());
+  }
+}
+
+Mat3 NeoHookeanEnergy::deformation_gradient(Index e, const VecX& x) const {
+  const auto& T = mesh_->tets();
+  return shapes_[static_cast<size_t>(e)].deformation_gradient(
+      x.segment<3>(3 * T(e, 0)), x.segment<3>(3 * T(e, 1)), x.segment<3>(3 * T(e, 2)), x.segment<3>(3 * T(e, 3)));
+}
+
+double NeoHookeanEnergy::element_energy(Index e, const VecX& x, Vec12* grad, Mat12* hess,
+                                        bool project_psd) const {
+  const auto& s = shapes_[static_cast<size_t>(e)];
+  const Mat3 F = deformation_gradient(e, x);
+  const double psi = neo_hookean_density(F, mu_, lambda_);
+  if (!std::isfinite(psi)) return psi;
+  const auto& D = dFdx_[static_cast<size_t>(e)];
+  if (grad != nullptr) {
+    const Mat3 P = neo_hookean_stress(F, mu_, lambda_);
+    *grad = s.volume * D.transpose() * Eigen::Map<const Eigen::Matrix<double, 9, 1>>(P.data());
+  }
+  if (hess != nullptr) {
+    Mat9 dP = neo_hookean_stress_derivative(F, mu_, lambda_);
+    if (project_psd) dP = pliant::project_psd(dP);
+    *hess = s.volume * D.transpose() * dP * D;
+  }
+  return s.volume * psi;
+}
+
+double NeoHookeanEnergy::value(const VecX& x) const {
+  double E = 0.0;
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    const double Ee = element_energy(e, x, nullptr, nullptr, false);
+    if (!std::isfinite(Ee)) return std::numeric_limits<double>::infinity();
+    E += Ee;
+  }
+  return E;
+}
+
+void NeoHookeanEnergy::add_gradient(const VecX& x, VecX& g) const {
+  const auto& T = mesh_->tets();
+  Vec12 ge;
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    const double Ee = element_energy(e, x, &ge, nullptr, false);
+    if (!std::isfinite(Ee)) {
+      g.setConstant(std::numeric_limits<double>::quiet_NaN());
+      return;
+    }
+    for (int a = 0; a < 4; ++a) g.segment<3>(3 * T(e, a)) += ge.segment<3>(3 * a);
+  }
+}
+
+void NeoHookeanEnergy::declare_pattern(BlockAssembler& H) const {
+  const auto& T = mesh_->tets();
+  for (Index e = 0; e < mesh_->num_tets(); ++e) H.declare_clique(T.row(e).data(), 4);
+}
+
+void NeoHookeanEnergy::bind(const BlockAssembler& H) {
+  const auto& T = mesh_->tets();
+  slots_.resize(static_cast<size_t>(mesh_->num_tets()));
+  slot_nodes_.resize(static_cast<size_t>(mesh_->num_tets()));
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    int k = 0;
+    for (int p = 0; p < 4; ++p)
+      for (int q = 0; q < 4; ++q) {
+        // nodes of a tet are distinct, so a <= b keeps each unordered pair once
+        const Index a = T(e, p), b = T(e, q);
+        if (a > b) continue;
+        slots_[static_cast<size_t>(e)][static_cast<size_t>(k)] = H.slot(a, b);
+        slot_nodes_[static_cast<size_t>(e)][static_cast<size_t>(k)] = {p, q};
+        ++k;
+      }
+  }
+}
+
+void NeoHookeanEnergy::add_hessian(const VecX& x, BlockAssembler& H, bool project_psd) const {
+  if (slots_.size() != static_cast<size_t>(mesh_->num_tets()))
+    throw std::logic_error("NeoHookeanEnergy::add_hessian before bind");
+  Mat12 he;
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    const double Ee = element_energy(e, x, nullptr, &he, project_psd);
+    if (!std::isfinite(Ee)) continue;  // callers only assemble at admissible states
+    const auto& slots = slots_[static_cast<size_t>(e)];
+    const auto& nodes = slot_nodes_[static_cast<size_t>(e)];
+    for (size_t k = 0; k < 10; ++k)
+      H.add(slots[k], he.block<3, 3>(3 * nodes[k][0], 3 * nodes[k][1]));
+  }
+}
+
+bool NeoHookeanEnergy::is_admissible(const VecX& x, std::string* why) const {
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    const double J = deformation_gradient(e, x).determinant();
+    if (!(J > 0.0)) {
+      if (why != nullptr) *why = detail::concat("element ", e, " is inverted (J = ", J, ")");
+      return false;
+    }
+  }
+  return true;
+}
+
+VecX NeoHookeanEnergy::volume_ratios(const VecX& x) const {
+  VecX J(mesh_->num_tets());
+  for (Index e = 0; e < mesh_->num_tets(); ++e) J[e] = deformation_gradient(e, x).determinant();
+  return J;
+}
+
+MatX NeoHookeanEnergy::stresses(const VecX& x) const {
+  MatX P(mesh_->num_tets(), 9);
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    const Mat3 F = deformation_gradient(e, x);
+    const Mat3 Pe = F.determinant() > 0 ? neo_hookean_stress(F, mu_, lambda_)
+                                        : Mat3::Constant(std::numeric_limits<double>::quiet_NaN());
+    P.row(e) = Eigen::Map<const Eigen::Matrix<double, 1, 9>>(Pe.data());
+  }
+  return P;
+}
+
+}  // namespace pliant

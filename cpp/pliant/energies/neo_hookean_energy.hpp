@@ -1,0 +1,50 @@
+#pragma once
+/// @file
+/// Elastic energy of the tet mesh: sum over elements of V_e Psi(F_e), compressible neo-Hookean.
+
+#include <pliant/energies/energy.hpp>
+#include <pliant/fem/material.hpp>
+#include <pliant/fem/tet_element.hpp>
+#include <pliant/mesh/tet_mesh.hpp>
+
+#include <memory>
+#include <vector>
+
+namespace pliant {
+
+class NeoHookeanEnergy final : public Energy {
+ public:
+  /// @throws std::invalid_argument for invalid material parameters.
+  NeoHookeanEnergy(std::shared_ptr<const TetMesh> mesh, const Material& material);
+
+  std::string name() const override { return "neo_hookean"; }
+  double value(const VecX& x) const override;
+  void add_gradient(const VecX& x, VecX& g) const override;
+  void add_hessian(const VecX& x, BlockAssembler& H, bool project_psd) const override;
+  void declare_pattern(BlockAssembler& H) const override;
+  void bind(const BlockAssembler& H) override;
+  /// False, naming the first element, when some element has J <= 0.
+  bool is_admissible(const VecX& x, std::string* why) const override;
+
+  /// #T deformation gradient determinants J at x.
+  VecX volume_ratios(const VecX& x) const;
+  /// #T x 9 first Piola-Kirchhoff stresses (Pa), each row vec(P) column-major.
+  MatX stresses(const VecX& x) const;
+  /// Element energy E_e = V_e Psi(F_e) (J), its gradient (12) and Hessian (12 x 12).
+  double element_energy(Index e, const VecX& x, Vec12* grad, Mat12* hess, bool project_psd) const;
+
+  const Material& material() const { return material_; }
+  const TetMesh& mesh() const { return *mesh_; }
+
+ private:
+  Mat3 deformation_gradient(Index e, const VecX& x) const;
+  std::shared_ptr<const TetMesh> mesh_;
+  Material material_;
+  double mu_, lambda_;
+  std::vector<TetRestShape> shapes_;
+  std::vector<Mat9x12> dFdx_;
+  std::vector<std::array<BlockSlot, 10>> slots_;  // the 10 blocks (p <= q in global order)
+  std::vector<std::array<std::array<int, 2>, 10>> slot_nodes_;  // local (p, q) of each block
+};
+
+}  // namespace pliant

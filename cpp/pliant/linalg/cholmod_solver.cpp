@@ -1,0 +1,97 @@
+#include "cholmod_solver.hpp"
+
+#include <pliant/common/errors.hpp>
+
+#include <cstring>
+#include <sstream>
+
+namespace pliant {
+
+CholmodSolver::CholmodSolver(Mode mode) : mode_(mode) {
+  cholmod_start(&common_);
+  common_.print = 0;  // statuses are reported through our Summary, not stdout
+  common_.error_handler = nullptr;
+  common_.quick_return_if_not_posdef = 1;
+  common_.supernodal = (mode == Mode::SUPERNODAL)   ? CHOLMOD_SUPERNODAL
+                       : (mode == Mode::SIMPLICIAL) ? CHOLMOD_SIMPLICIAL
+                                                    : CHOLMOD_AUTO;
+  common_.final_ll = 1;  // keep LL' so solves need no diagonal scaling pass
+}
+
+CholmodSolver::~CholmodSolver() {
+  if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
+  cholmod_finish(&common_);
+}
+
+std::string CholmodSolver::name() const {
+  switch (mode_) {
+    case Mode::SUPERNODAL: return "cholmod_supernodal";
+    case Mode::SIMPLICIAL: return "cholmod_simplicial";
+    default: return "cholmod";
+  }
+}
+
+cholmod_sparse CholmodSolver::view(const SparseMatrix& upper) const {
+  if (!upper.isCompressed()) throw std::logic_error("CholmodSolver: matrix must be compressed");
+  cholmod_sparse A;
+  std::memset(&A, 0, sizeof(A));
+  A.nrow = static_cast<size_t>(upper.rows());
+  A.ncol = static_cast<size_t>(upper.cols());
+  A.nzmax = static_cast<size_t>(upper.nonZeros());
+  A.p = const_cast<int*>(upper.outerIndexPtr());
+  A.i = const_cast<int*>(upper.innerIndexPtr());
+  A.x = const_cast<double*>(upper.valuePtr());
+  A.stype = 1;  // upper triangle stored
+  A.itype = CHOLMOD_INT;
+  A.xtype = CHOLMOD_REAL;
+  A.dtype = CHOLMOD_DOUBLE;
+  A.sorted = 1;
+  A.packed = 1;
+  return A;
+}
+
+void CholmodSolver::analyze_pattern(const SparseMatrix& upper) {
+  if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
+  ok_ = false;
+  cholmod_sparse A = view(upper);
+  factor_ = cholmod_analyze(&A, &common_);
+  if (factor_ == nullptr)
+    throw std::runtime_error("CHOLMOD analysis failed (status " + std::to_string(common_.status) + ")");
+}
+
+bool CholmodSolver::factorize(const SparseMatrix& upper) {
+  if (factor_ == nullptr) throw std::logic_error("CholmodSolver::factorize before analyze_pattern");
+  cholmod_sparse A = view(upper);
+  const int done = cholmod_factorize(&A, factor_, &common_);
+  ok_ = done != 0 && common_.status == CHOLMOD_OK && factor_->minor == factor_->n;
+  return ok_;
+}
+
+MatX CholmodSolver::solve(ConstRef<MatX> rhs) const {
+  if (!ok_) throw std::logic_error("CholmodSolver::solve without a successful factorization");
+  MatX b = rhs;  // contiguous column-major copy CHOLMOD can read
+  cholmod_dense B;
+  std::memset(&B, 0, sizeof(B));
+  B.nrow = static_cast<size_t>(b.rows());
+  B.ncol = static_cast<size_t>(b.cols());
+  B.nzmax = B.nrow * B.ncol;
+  B.d = B.nrow;
+  B.x = b.data();
+  B.xtype = CHOLMOD_REAL;
+  B.dtype = CHOLMOD_DOUBLE;
+  cholmod_dense* X = cholmod_solve(CHOLMOD_A, factor_, &B, &common_);
+  if (X == nullptr) throw std::runtime_error("CHOLMOD solve failed (status " + std::to_string(common_.status) + ")");
+  MatX out = Eigen::Map<MatX>(static_cast<double*>(X->x), b.rows(), b.cols());
+  cholmod_free_dense(&X, &common_);
+  return out;
+}
+
+std::string CholmodSolver::describe() const {
+  std::ostringstream s;
+  s << "CHOLMOD " << (factor_ != nullptr && factor_->is_super ? "supernodal" : "simplicial") << " LL'";
+  if (factor_ != nullptr) s << ", ordering " << (factor_->ordering == CHOLMOD_METIS ? "METIS" : "AMD");
+  s << ", nnz(L) " << static_cast<long long>(common_.lnz);
+  return s.str();
+}
+
+}  // namespace pliant

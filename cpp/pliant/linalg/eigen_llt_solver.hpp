@@ -1,0 +1,23 @@
+#pragma once
+#include <pliant/linalg/linear_solver.hpp>
+
+#include <Eigen/SparseCholesky>
+
+namespace pliant {
+
+/// Eigen's SimplicialLLT with AMD ordering: the solver that needs no GPL code.
+class EigenLltSolver final : public LinearSolver {
+ public:
+  std::string name() const override { return "eigen"; }
+  void analyze_pattern(const SparseMatrix& upper) override;
+  bool factorize(const SparseMatrix& upper) override;
+  MatX solve(ConstRef<MatX> rhs) const override;
+  bool has_factorization() const override { return ok_; }
+  std::string describe() const override;
+
+ private:
+  Eigen::SimplicialLLT<SparseMatrix, Eigen::Upper> llt_;
+  bool ok_ = false;
+};
+
+}  // namespace pliant

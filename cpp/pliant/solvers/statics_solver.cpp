@@ -1,0 +1,294 @@
+#include "statics_solver.hpp"
+
+#include <pliant/common/errors.hpp>
+#include <pliant/common/timer.hpp>
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace pliant {
+
+const char* to_string(StaticsStatus s) {
+  switch (s) {
+    case StaticsStatus::CONVERGED: return "CONVERGED";
+    case StaticsStatus::MAX_ITERATIONS: return "MAX_ITERATIONS";
+    case StaticsStatus::LINE_SEARCH_FAILED: return "LINE_SEARCH_FAILED";
+    case StaticsStatus::LINEAR_SOLVE_FAILED: return "LINEAR_SOLVE_FAILED";
+    case StaticsStatus::INVALID_START: return "INVALID_START";
+  }
+  return "UNKNOWN";
+}
+
+bool StaticsOptions::is_valid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why != nullptr) *why = m;
+    return false;
+  };
+  if (!(relative_tolerance > 0.0) || !std::isfinite(relative_tolerance))
+    return fail("relative_tolerance must be positive");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (max_line_search_steps < 1) return fail("max_line_search_steps must be >= 1");
+  if (!(armijo > 0.0 && armijo < 0.5)) return fail("armijo must lie in (0, 0.5)");
+  return true;
+}
+
+std::string StaticsSummary::brief_report() const {
+  std::ostringstream s;
+  s << to_string(status) << ": " << iterations << " Newton iterations, residual " << residual << " N (tol "
+    << tolerance << " N), " << time_seconds * 1e3 << " ms";
+  if (!message.empty()) s << "; " << message;
+  return s.str();
+}
+
+StaticsSolver::StaticsSolver(std::shared_ptr<StaticsProblem> problem, const StaticsOptions& options)
+    : problem_(std::move(problem)) {
+  if (!problem_) throw_invalid("StaticsSolver: problem is null");
+  set_options(options);
+  x_ = flatten(problem_->mesh().rest_positions());
+}
+
+void StaticsSolver::set_options(const StaticsOptions& options) {
+  std::string why;
+  if (!options.is_valid(&why)) throw_invalid("StaticsOptions: ", why);
+  if (!linear_ || linear_->name() != options.linear_solver) {
+    linear_ = make_linear_solver(options.linear_solver);
+    analyzed_version_ = -1;
+    factor_current_ = false;
+  }
+  options_ = options;
+}
+
+void StaticsSolver::set_positions(ConstRef<MatX3> positions) {
+  PLIANT_CHECK_SIZE(positions.rows(), problem_->mesh().num_nodes(), "StaticsSolver.set_positions: rows");
+  VecX x = flatten(positions);
+  std::string why;
+  if (!problem_->is_admissible(x, &why)) throw_invalid("StaticsSolver.set_positions: ", why);
+  x_ = x;
+  factor_current_ = false;
+}
+
+void StaticsSolver::set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> positions) {
+  const Index n = problem_->mesh().num_nodes();
+  PLIANT_CHECK_SIZE(positions.rows(), nodes.size(), "StaticsSolver.set_fixed_nodes: rows of positions");
+  for (Index k = 0; k < nodes.size(); ++k) {
+    if (nodes[k] < 0 || nodes[k] >= n)
+      throw_out_of_range("StaticsSolver.set_fixed_nodes: node ", nodes[k], " outside [0, ", n, ")");
+    if (!positions.row(k).allFinite())
+      throw_invalid("StaticsSolver.set_fixed_nodes: position of node ", nodes[k], " is not finite");
+  }
+  fixed_nodes_ = nodes;
+  fixed_positions_ = positions;
+  dof_fixed_.assign(static_cast<size_t>(3 * n), 0);
+  for (Index k = 0; k < nodes.size(); ++k)
+    for (int c = 0; c < 3; ++c) dof_fixed_[static_cast<size_t>(3 * nodes[k] + c)] = 1;
+  fixed_version_ = -1;
+  factor_current_ = false;
+}
+
+void StaticsSolver::clear_fixed_nodes() { set_fixed_nodes(VecXi(0), MatX3(0, 3)); }
+
+void StaticsSolver::ensure_pattern() {
+  BlockAssembler& H = problem_->assembler();
+  if (analyzed_version_ != problem_->pattern_version()) {
+    linear_->analyze_pattern(H.matrix());
+    analyzed_version_ = problem_->pattern_version();
+    fixed_version_ = -1;
+    diag_idx_.clear();
+    for (int c = 0; c < H.matrix().cols(); ++c) diag_idx_.push_back(H.value_index(c, c));
+  }
+  if (fixed_version_ != analyzed_version_) {
+    // entries to overwrite so fixed DOFs become identity rows and columns
+    fixed_offdiag_idx_.clear();
+    fixed_diag_idx_.clear();
+    if (!dof_fixed_.empty()) {
+      const SparseMatrix& A = H.matrix();
+      for (int c = 0; c < A.cols(); ++c)
+        for (int p = A.outerIndexPtr()[c]; p < A.outerIndexPtr()[c + 1]; ++p) {
+          const int r = A.innerIndexPtr()[p];
+          if (!dof_fixed_[static_cast<size_t>(r)] && !dof_fixed_[static_cast<size_t>(c)]) continue;
+          (r == c ? fixed_diag_idx_ : fixed_offdiag_idx_).push_back(p);
+        }
+    }
+    fixed_version_ = analyzed_version_;
+  }
+}
+
+void StaticsSolver::apply_fixed(VecX& g) const {
+  for (Index k = 0; k < fixed_nodes_.size(); ++k) g.segment<3>(3 * fixed_nodes_[k]).setZero();
+}
+
+void StaticsSolver::apply_fixed_to_matrix() {
+  double* v = problem_->assembler().matrix().valuePtr();
+  for (int p : fixed_offdiag_idx_) v[p] = 0.0;
+  for (int p : fixed_diag_idx_) v[p] = 1.0;
+}
+
+double StaticsSolver::max_nodal_force(const VecX& g) const {
+  double r = 0.0;
+  for (Index i = 0; i < g.size() / 3; ++i) r = std::max(r, g.segment<3>(3 * i).norm());
+  return r;
+}
+
+bool StaticsSolver::factorize_current(const VecX& x, bool project, StaticsSummary& s, bool* exact) {
+  auto assemble = [&](bool proj) {
+    ScopedTimer t(s.assembly_seconds);
+    problem_->assemble_hessian(x, proj);
+    apply_fixed_to_matrix();
+  };
+  auto factor = [&]() {
+    ScopedTimer t(s.factorization_seconds);
+    ++s.factorizations;
+    return linear_->factorize(problem_->assembler().matrix());
+  };
+  *exact = !project;
+  assemble(project);
+  if (factor()) return true;
+  if (!project && options_.projection == PsdProjection::AUTO) {
+    s.used_projection = true;
+    *exact = false;
+    assemble(true);
+    if (factor()) return true;
+  }
+  // still singular (e.g. a free rigid motion): regularise the diagonal, growing the shift
+  *exact = false;
+  double* v = problem_->assembler().matrix().valuePtr();
+  double scale = 0.0;
+  for (int p : diag_idx_) scale = std::max(scale, std::abs(v[p]));
+  if (!(scale > 0.0)) scale = 1.0;
+  double shift = 1e-10 * scale, applied = 0.0;
+  for (int attempt = 0; attempt < 8; ++attempt, shift *= 100.0) {
+    for (int p : diag_idx_) v[p] += shift - applied;
+    applied = shift;
+    if (factor()) return true;
+  }
+  return false;
+}
+
+StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
+  PLIANT_CHECK_SIZE(start.rows(), problem_->mesh().num_nodes(), "StaticsSolver.solve: rows of start");
+  const VecX keep = x_;
+  x_ = flatten(start);
+  StaticsSummary s = solve();
+  if (s.status == StaticsStatus::INVALID_START) x_ = keep;  // a rejected start loses nothing
+  return s;
+}
+
+StaticsSummary StaticsSolver::solve() {
+  Timer total;
+  StaticsSummary s;
+  factor_current_ = false;
+  ensure_pattern();
+  s.tolerance = options_.relative_tolerance * problem_->reference_force();
+
+  VecX x = x_;
+  for (Index k = 0; k < fixed_nodes_.size(); ++k) x.segment<3>(3 * fixed_nodes_[k]) = fixed_positions_.row(k).transpose();
+  std::string why;
+  if (!problem_->is_admissible(x, &why)) {
+    s.status = StaticsStatus::INVALID_START;
+    s.message = "start state is not admissible: " + why;
+    s.time_seconds = total.seconds();
+    return s;
+  }
+
+  double E;
+  VecX g;
+  {
+    ScopedTimer t(s.assembly_seconds);
+    E = problem_->value(x);
+    g = problem_->gradient(x);
+  }
+  apply_fixed(g);
+  s.status = StaticsStatus::MAX_ITERATIONS;
+  for (int it = 0;; ++it) {
+    s.residual = max_nodal_force(g);
+    s.residual_history.push_back(s.residual);
+    bool exact = false;
+    const bool project = options_.projection == PsdProjection::ALWAYS;
+    if (!factorize_current(x, project, s, &exact)) {
+      s.status = StaticsStatus::LINEAR_SOLVE_FAILED;
+      s.message = "the Hessian is not positive definite even regularised (is the object held?)";
+      break;
+    }
+    factor_exact_ = exact;
+    factor_current_ = true;
+    if (s.residual <= s.tolerance) {
+      s.status = StaticsStatus::CONVERGED;
+      break;
+    }
+    if (it >= options_.max_iterations) {
+      s.message = "no convergence within max_iterations";
+      break;
+    }
+    VecX d;
+    {
+      ScopedTimer t(s.linear_solve_seconds);
+      d = -linear_->solve(g).col(0);
+    }
+    apply_fixed(d);
+    const double slope = g.dot(d);
+    // backtracking: the energy is +inf at inverted states, so those steps are rejected here
+    ScopedTimer t(s.line_search_seconds);
+    double alpha = 1.0;
+    bool accepted = false;
+    VecX xt, gt;
+    double Et = 0.0;
+    for (int ls = 0; ls < options_.max_line_search_steps; ++ls, alpha *= 0.5) {
+      xt = x + alpha * d;
+      Et = problem_->value(xt);
+      if (!std::isfinite(Et)) continue;
+      if (Et <= E + options_.armijo * alpha * slope) {
+        accepted = true;
+      } else if (Et - E <= 1e-12 * std::max(std::abs(E), std::abs(Et))) {
+        // energy differences lost in round-off near the solution: accept if the force drops
+        gt = problem_->gradient(xt);
+        apply_fixed(gt);
+        accepted = max_nodal_force(gt) < s.residual;
+        if (!accepted) continue;
+      }
+      if (accepted) break;
+    }
+    if (!accepted) {
+      s.status = StaticsStatus::LINE_SEARCH_FAILED;
+      s.message = "no admissible step decreased the energy";
+      break;
+    }
+    x = xt;
+    E = Et;
+    g = problem_->gradient(x);
+    apply_fixed(g);
+    ++s.iterations;
+    factor_current_ = false;
+    if (!g.allFinite()) {  // cannot happen at an admissible state; guard the never-NaN promise
+      s.status = StaticsStatus::LINE_SEARCH_FAILED;
+      s.message = "non-finite force at an accepted state";
+      break;
+    }
+  }
+  x_ = x;
+  s.energy = E;
+  s.time_seconds = total.seconds();
+  return s;
+}
+
+bool StaticsSolver::factorize_exact_hessian() {
+  if (has_exact_factorization()) return true;
+  ensure_pattern();
+  problem_->assemble_hessian(x_, false);
+  apply_fixed_to_matrix();
+  factor_current_ = linear_->factorize(problem_->assembler().matrix());
+  factor_exact_ = factor_current_;
+  return factor_current_;
+}
+
+MatX StaticsSolver::solve_with_hessian(ConstRef<MatX> rhs) const {
+  PLIANT_CHECK_SIZE(rhs.rows(), problem_->num_dofs(), "StaticsSolver.solve_with_hessian: rows of rhs");
+  if (!factor_current_) throw std::logic_error("StaticsSolver.solve_with_hessian: no factorization at the current positions");
+  MatX b = rhs;
+  for (Index k = 0; k < fixed_nodes_.size(); ++k) b.middleRows<3>(3 * fixed_nodes_[k]).setZero();
+  MatX y = linear_->solve(b);
+  for (Index k = 0; k < fixed_nodes_.size(); ++k) y.middleRows<3>(3 * fixed_nodes_[k]).setZero();
+  return y;
+}
+
+}  // namespace pliant

@@ -1,0 +1,129 @@
+#pragma once
+/// @file
+/// Newton's method for x(theta) = argmin_x E(x): sparse Cholesky, backtracking line search that
+/// never accepts an inverting step, warm start, and the factorization at the solution kept.
+
+#include <pliant/linalg/linear_solver.hpp>
+#include <pliant/solvers/statics_problem.hpp>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace pliant {
+
+/// When the elastic element Hessians are projected to positive semi-definite.
+enum class PsdProjection {
+  NEVER,   ///< always the exact Hessian (fails where it is indefinite)
+  ALWAYS,  ///< always projected (robust far from equilibrium, slower near it)
+  AUTO,    ///< exact Hessian; projected for an iteration where the exact one is not positive definite
+};
+
+struct StaticsOptions {
+  /// Converged when the largest nodal force |f_i| is below relative_tolerance * reference force
+  /// (the object's weight; see StaticsProblem::reference_force).
+  double relative_tolerance = 1e-6;
+  int max_iterations = 50;            ///< Newton iterations
+  int max_line_search_steps = 40;     ///< step halvings before giving up
+  double armijo = 1e-4;               ///< sufficient-decrease constant
+  PsdProjection projection = PsdProjection::AUTO;
+  std::string linear_solver = default_linear_solver();  ///< see make_linear_solver
+  /// @returns false and fills *why when an option is out of range.
+  bool is_valid(std::string* why) const;
+};
+
+enum class StaticsStatus {
+  CONVERGED,
+  MAX_ITERATIONS,       ///< not converged within max_iterations
+  LINE_SEARCH_FAILED,   ///< no admissible step decreased the energy
+  LINEAR_SOLVE_FAILED,  ///< the Hessian could not be factorized even regularised (e.g. unconstrained rigid motion)
+  INVALID_START,        ///< the start state is not admissible (inverted element, NaN, wrong size)
+};
+
+/// Name of a status ("CONVERGED", ...).
+const char* to_string(StaticsStatus s);
+
+struct StaticsSummary {
+  StaticsStatus status = StaticsStatus::INVALID_START;
+  int iterations = 0;               ///< Newton steps taken
+  int factorizations = 0;           ///< numeric factorizations (incl. retries)
+  double residual = 0.0;            ///< largest nodal force at the returned state (N), free nodes only
+  double tolerance = 0.0;           ///< the absolute force tolerance used (N)
+  double energy = 0.0;              ///< total energy at the returned state (J)
+  double time_seconds = 0.0;        ///< wall time of the whole solve
+  double assembly_seconds = 0.0;    ///< gradient and Hessian assembly
+  double factorization_seconds = 0.0;
+  double linear_solve_seconds = 0.0;
+  double line_search_seconds = 0.0;
+  bool used_projection = false;     ///< some iteration used the projected Hessian
+  std::vector<double> residual_history;  ///< residual at each iterate (N)
+  std::string message;
+  bool converged() const { return status == StaticsStatus::CONVERGED; }
+  /// One line: status, iterations, residual, time.
+  std::string brief_report() const;
+};
+
+/// Solves one StaticsProblem repeatedly (the problem's terms may change between solves, e.g.
+/// moving anchor targets). Not thread-safe: one solver per thread.
+class StaticsSolver {
+ public:
+  /// @throws std::invalid_argument for invalid options.
+  explicit StaticsSolver(std::shared_ptr<StaticsProblem> problem, const StaticsOptions& options = {});
+
+  /// Solve from the current positions (the last solution: a warm start; the rest state at first).
+  StaticsSummary solve();
+  /// Solve from the given #V x 3 start positions (m).
+  StaticsSummary solve(ConstRef<MatX3> start);
+
+  /// Current positions, flat 3n (m): the last solution, or the best admissible iterate of a
+  /// failed solve. Never NaN.
+  const VecX& positions() const { return x_; }
+  /// Set the current positions (#V x 3) without solving. @throws std::invalid_argument if not admissible.
+  void set_positions(ConstRef<MatX3> positions);
+
+  /// Hold nodes at prescribed positions (Dirichlet conditions); replaces any previous set.
+  /// @param[in] nodes k node indices. @param[in] positions k x 3 (m).
+  void set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> positions);
+  void clear_fixed_nodes();
+  const VecXi& fixed_nodes() const { return fixed_nodes_; }
+
+  const StaticsOptions& options() const { return options_; }
+  void set_options(const StaticsOptions& options);
+  StaticsProblem& problem() { return *problem_; }
+  const StaticsProblem& problem() const { return *problem_; }
+  const LinearSolver& linear_solver() const { return *linear_; }
+
+  /// Whether the held factorization is of the exact Hessian at positions() (true after a
+  /// converged solve whose last iterate did not need projection or regularisation).
+  bool has_exact_factorization() const { return factor_exact_ && factor_current_; }
+  /// Make sure the exact Hessian at positions() is factorized (assembling and factorizing only
+  /// when it is not already). @returns false when it is not positive definite.
+  bool factorize_exact_hessian();
+  /// Solve H y = rhs (rhs 3n x k) with the factorization at positions(); rows of fixed nodes are
+  /// zero in the result. @pre has_exact_factorization() or factorize_exact_hessian() succeeded.
+  MatX solve_with_hessian(ConstRef<MatX> rhs) const;
+  /// The Hessian of the last factorization (upper triangle, fixed-node rows and columns replaced by identity).
+  const SparseMatrix& hessian() const { return problem_->assembler().matrix(); }
+
+ private:
+  void ensure_pattern();
+  void apply_fixed(VecX& g) const;
+  void apply_fixed_to_matrix();
+  bool factorize_current(const VecX& x, bool project, StaticsSummary& s, bool* exact);
+  double max_nodal_force(const VecX& g) const;
+
+  std::shared_ptr<StaticsProblem> problem_;
+  StaticsOptions options_;
+  std::unique_ptr<LinearSolver> linear_;
+  int analyzed_version_ = -1;
+  VecX x_;
+  VecXi fixed_nodes_;
+  MatX3 fixed_positions_;
+  std::vector<char> dof_fixed_;
+  std::vector<int> fixed_offdiag_idx_, fixed_diag_idx_, diag_idx_;
+  int fixed_version_ = -1;
+  bool factor_exact_ = false;
+  bool factor_current_ = false;
+};
+
+}  // namespace pliant

@@ -1,0 +1,42 @@
+"""Regenerates pliant's shipped meshes (``pliant mesh``) with its own generators.
+
+The shipped files are the output of exactly these calls, so anyone can re-create or vary them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .mesh import DEFAULT_BAR_FILE, DEFAULT_FRAME_FILE, make_bar, make_square_frame, save_mesh
+
+#: name -> (generator, description), the recipes of meshes/README.md
+RECIPES = {
+    DEFAULT_BAR_FILE: (
+        lambda: make_bar(cells_across=3),
+        "make_bar(cells_across=3): make_box(size=[0.32, 0.03, 0.03], cells=[27, 3, 3])",
+    ),
+    "bar_320x30x30_fine.msh": (
+        lambda: make_bar(cells_across=6),
+        "make_bar(cells_across=6): make_box(size=[0.32, 0.03, 0.03], cells=[54, 6, 6])",
+    ),
+    DEFAULT_FRAME_FILE: (
+        lambda: make_square_frame(0.2, 0.03, 0.015, cells_across=3, layers=2),
+        "make_square_frame(outer_size=0.2, bar_width=0.03, thickness=0.015, cells_across=3, layers=2)",
+    ),
+}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--out", metavar="DIR", help="output folder (default: pliant's meshes folder)")
+
+
+def main(args) -> int:
+    from .data import meshes_dir
+
+    out = Path(args.out) if args.out else meshes_dir()
+    out.mkdir(parents=True, exist_ok=True)
+    for name, (make, recipe) in RECIPES.items():
+        mesh = make()
+        save_mesh(out / name, mesh)
+        print(f"{out / name}: {mesh.num_nodes} nodes, {mesh.num_tets} tets  <- {recipe}")
+    return 0

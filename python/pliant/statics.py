@@ -1,0 +1,165 @@
+"""Quasi-static equilibrium of an elastic object: the Pythonic layer over the C++ statics core.
+
+:class:`ElasticBody` bundles a mesh, its material, gravity and any anchor springs with a Newton
+statics solver. All quantities are SI: metres, newtons, pascals, kilograms.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ._core import fem as _fem
+from .mesh import TetMesh
+
+Material = _fem.Material
+NeoHookeanEnergy = _fem.NeoHookeanEnergy
+GravityEnergy = _fem.GravityEnergy
+AnchorSprings = _fem.AnchorSprings
+StaticsProblem = _fem.StaticsProblem
+StaticsSolver = _fem.StaticsSolver
+StaticsOptions = _fem.StaticsOptions
+StaticsSummary = _fem.StaticsSummary
+StaticsStatus = _fem.StaticsStatus
+PsdProjection = _fem.PsdProjection
+
+__all__ = [
+    "ElasticBody",
+    "Material",
+    "NeoHookeanEnergy",
+    "GravityEnergy",
+    "AnchorSprings",
+    "StaticsProblem",
+    "StaticsSolver",
+    "StaticsOptions",
+    "StaticsSummary",
+    "StaticsStatus",
+    "PsdProjection",
+    "STANDARD_GRAVITY",
+    "default_anchor_stiffness",
+]
+
+#: Gravity along -z of the robot base (m/s^2).
+STANDARD_GRAVITY = (0.0, 0.0, -9.81)
+
+
+def default_anchor_stiffness(mesh: TetMesh, material: Material) -> float:
+    """K = 10 E h (N/m), h the mean edge length.
+
+    A node's own elastic stiffness is about E h, so K ten times larger holds a node within a
+    small fraction of a millimetre under the object's weight (the 320 mm foam bar: 0.4 um)
+    while keeping the Newton matrix well conditioned (condition grows only by about 10).
+    """
+    return 10.0 * material.youngs_modulus * mesh.mean_edge_length
+
+
+class ElasticBody:
+    """An elastic object under gravity, optionally held by anchor springs, and its equilibrium.
+
+    >>> body = ElasticBody(pliant.mesh.default_bar())
+    >>> ends = body.nodes_where(lambda X: np.abs(X[:, 0]) >= 0.14)
+    >>> body.anchor(ends)                      # hold both ends where they are at rest
+    >>> summary = body.solve()
+    >>> body.positions                         # (n, 3) equilibrium positions, metres
+    """
+
+    def __init__(
+        self,
+        mesh: TetMesh,
+        material: Material | None = None,
+        gravity: Sequence[float] = STANDARD_GRAVITY,
+        options: StaticsOptions | None = None,
+    ) -> None:
+        self.mesh = mesh
+        self.material = material if material is not None else Material()
+        self.material.validate()
+        g = np.asarray(gravity, dtype=np.float64)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gravity must be 3 finite numbers (m/s^2), got {gravity!r}")
+        self.gravity = g
+        self.problem = StaticsProblem(mesh)
+        self.elastic = NeoHookeanEnergy(mesh, self.material)
+        self.gravity_energy = GravityEnergy(mesh, self.material.density, g)
+        self.problem.add_energy(self.elastic)
+        self.problem.add_energy(self.gravity_energy)
+        self.anchors: list[AnchorSprings] = []
+        self.solver = StaticsSolver(self.problem, options if options is not None else StaticsOptions())
+        self.last_summary: StaticsSummary | None = None
+
+    # --- set-up -------------------------------------------------------------------------------
+    def nodes_where(self, predicate) -> np.ndarray:
+        """Indices of nodes whose rest positions satisfy ``predicate(X) -> bool array``."""
+        mask = np.asarray(predicate(self.mesh.rest_positions), dtype=bool)
+        if mask.shape != (self.mesh.num_nodes,):
+            raise ValueError(f"predicate must return ({self.mesh.num_nodes},) booleans, got {mask.shape}")
+        return np.flatnonzero(mask).astype(np.int64)
+
+    def anchor(self, nodes, targets=None, stiffness: float | None = None) -> AnchorSprings:
+        """Pull ``nodes`` toward ``targets`` ((k, 3) m; default: their rest positions) with springs
+        of stiffness K (N/m; default :func:`default_anchor_stiffness`). Returns the term, whose
+        ``set_targets`` moves them later."""
+        nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        if nodes.size == 0:
+            raise ValueError("anchor: no nodes given")
+        if targets is None:
+            bad = nodes[(nodes < 0) | (nodes >= self.mesh.num_nodes)]
+            if bad.size:
+                raise IndexError(f"anchor: node index {int(bad[0])} outside [0, {self.mesh.num_nodes})")
+            targets = self.mesh.rest_positions[nodes]
+        targets = np.ascontiguousarray(targets, dtype=np.float64)
+        k = default_anchor_stiffness(self.mesh, self.material) if stiffness is None else float(stiffness)
+        term = AnchorSprings(self.mesh.num_nodes, nodes, targets, k)
+        self.problem.add_energy(term)
+        self.anchors.append(term)
+        return term
+
+    # --- solving ------------------------------------------------------------------------------
+    def solve(self, start=None) -> StaticsSummary:
+        """Newton solve from ``start`` ((n, 3) m) or from the last solution (warm start).
+
+        Failure is reported in the returned summary's ``status`` and ``message``; positions stay
+        finite (the last admissible iterate, or unchanged for a rejected start)."""
+        if start is not None:
+            start = np.ascontiguousarray(start, dtype=np.float64)
+        self.last_summary = self.solver.solve(start)
+        return self.last_summary
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) current positions (m)."""
+        return self.solver.positions
+
+    @property
+    def displacements(self) -> np.ndarray:
+        """(n, 3) positions minus rest positions (m)."""
+        return self.solver.positions - self.mesh.rest_positions
+
+    def forces(self, positions=None) -> np.ndarray:
+        """(n, 3) net nodal forces -dE/dx (N) at ``positions`` (default: current)."""
+        x = self.positions if positions is None else np.ascontiguousarray(positions, dtype=np.float64)
+        return -self.problem.gradient(x)
+
+    @property
+    def weight(self) -> float:
+        """Total weight of the object (N)."""
+        return self.gravity_energy.weight
+
+    def max_sag(self) -> float:
+        """Largest downward displacement along gravity of any node (m)."""
+        gnorm = np.linalg.norm(self.gravity)
+        if gnorm == 0:
+            return 0.0
+        return float(np.max(self.displacements @ (self.gravity / gnorm)))
+
+    def export(self, path, **extra) -> None:
+        """Write the current state as ``.npz`` or ``.vtu`` (see :mod:`pliant.export`)."""
+        from .export import export_state
+
+        export_state(path, self, **extra)
+
+    def __repr__(self) -> str:
+        return (
+            f"ElasticBody({self.mesh!r}, {self.material!r}, gravity={tuple(self.gravity)}, "
+            f"anchors={sum(len(a.nodes) for a in self.anchors)})"
+        )

@@ -1,0 +1,27 @@
+find_package(GTest CONFIG QUIET)
+if(NOT GTest_FOUND)
+  find_package(GTest QUIET)
+endif()
+if(NOT GTest_FOUND)
+  message(FATAL_ERROR "pliant's C++ tests need GoogleTest.\n"
+    "On Debian/Ubuntu install it with:  sudo apt-get install libgtest-dev\n"
+    "(or configure with -DPLIANT_BUILD_TESTS=OFF).")
+endif()
+
+add_executable(pliant_tests
+  common/derivative_checks.hpp
+  mesh/test_tet_mesh.cpp
+  mesh/test_generators.cpp
+  mesh/test_surface_mesh.cpp
+  fem/test_neo_hookean.cpp
+  energies/test_energy_derivatives.cpp
+  linalg/test_block_assembler.cpp
+  linalg/test_linear_solver.cpp
+  solvers/test_statics_solver.cpp
+  solvers/test_statics_physics.cpp)
+target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)
+target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}")
+
+include(GoogleTest)
+gtest_discover_tests(pliant_tests DISCOVERY_MODE PRE_TEST)

@@ -1,0 +1,192 @@
+#include "common/derivative_checks.hpp"
+
+#include <pliant/energies/anchor_springs.hpp>
+#include <pliant/energies/gravity_energy.hpp>
+#include <pliant/energies/neo_hookean_energy.hpp>
+#include <pliant/mesh/generators.hpp>
+#include <pliant/solvers/statics_solver.hpp>
+
+namespace pliant {
+namespace {
+
+// The default bar: 320 x 30 x 30 mm, held at both ends by springs over the last 2 cm.
+struct BarScene {
+  std::shared_ptr<const TetMesh> mesh;
+  std::shared_ptr<StaticsProblem> problem;
+  std::shared_ptr<AnchorSprings> anchors;
+  MatX3 anchor_rest;
+
+  explicit BarScene(std::array<int, 3> cells = {27, 3, 3}) {
+    mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.32, 0.03, 0.03), cells));
+    const Material material{};
+    problem = std::make_shared<StaticsProblem>(mesh);
+    problem->add_energy(std::make_shared<NeoHookeanEnergy>(mesh, material));
+    problem->add_energy(std::make_shared<GravityEnergy>(*mesh, material.density, Vec3(0, 0, -9.81)));
+    std::vector<Index> ids;
+    for (Index i = 0; i < mesh->num_nodes(); ++i)
+      if (std::abs(mesh->rest_positions()(i, 0)) >= 0.14 - 1e-9) ids.push_back(i);
+    VecXi nodes = Eigen::Map<VecXi>(ids.data(), static_cast<Index>(ids.size()));
+    anchor_rest.resize(nodes.size(), 3);
+    for (Index k = 0; k < nodes.size(); ++k) anchor_rest.row(k) = mesh->rest_positions().row(nodes[k]);
+    anchors = std::make_shared<AnchorSprings>(mesh->num_nodes(), nodes, anchor_rest,
+                                              10.0 * material.youngs_modulus * mesh->mean_edge_length());
+    problem->add_energy(anchors);
+  }
+};
+
+TEST(StaticsSolver, BarUnderGravityConvergesWithoutNaN) {
+  BarScene scene;
+  StaticsSolver solver(scene.problem);
+  const StaticsSummary s = solver.solve();
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_LE(s.residual, s.tolerance);
+  EXPECT_LE(s.iterations, 10);
+  EXPECT_TRUE(solver.positions().allFinite());
+  // the residual the solver reports is the true force at the returned state
+  const VecX g = scene.problem->gradient(solver.positions());
+  double r = 0;
+  for (Index i = 0; i < g.size() / 3; ++i) r = std::max(r, g.segment<3>(3 * i).norm());
+  EXPECT_NEAR(r, s.residual, 1e-15);
+  // sag: the middle goes down, by millimetres for this foam
+  const auto x = as_positions(solver.positions());
+  const double sag = (scene.mesh->rest_positions().col(2) - x.col(2)).maxCoeff();
+  EXPECT_GT(sag, 1e-4);
+  EXPECT_LT(sag, 0.05);
+  EXPECT_TRUE(solver.has_exact_factorization());
+}
+
+TEST(StaticsSolver, WarmResolveAfterSmallAnchorMoveTakesFewIterations) {
+  BarScene scene;
+  StaticsSolver solver(scene.problem);
+  ASSERT_TRUE(solver.solve().converged());
+  MatX3 moved = scene.anchor_rest;
+  for (Index k = 0; k < moved.rows(); ++k)
+    if (moved(k, 0) > 0) moved(k, 2) += 0.002;  // lift the right end by 2 mm
+  scene.anchors->set_targets(moved);
+  const StaticsSummary s = solver.solve();
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_LE(s.iterations, 3);
+}
+
+TEST(StaticsSolver, FactorizationAtSolutionIsTheExactHessian) {
+  BarScene scene({10, 2, 2});
+  StaticsSolver solver(scene.problem);
+  ASSERT_TRUE(solver.solve().converged());
+  ASSERT_TRUE(solver.has_exact_factorization());
+  const MatX rhs = MatX::Random(scene.problem->num_dofs(), 2);
+  const MatX y = solver.solve_with_hessian(rhs);
+  // compare with the freshly assembled Hessian at the returned positions
+  StaticsProblem& p = *scene.problem;
+  const MatX H = testing::dense_symmetric(p.assemble_hessian(solver.positions(), false).matrix());
+  EXPECT_LT((H * y - rhs).norm() / rhs.norm(), 1e-9);
+}
+
+TEST(StaticsSolver, InvertedStartIsAStatusAndLosesNothing) {
+  BarScene scene({10, 2, 2});
+  StaticsSolver solver(scene.problem);
+  ASSERT_TRUE(solver.solve().converged());
+  const VecX solved = solver.positions();
+  MatX3 bad = as_positions(solved);
+  bad.row(scene.mesh->tets()(5, 0)) += Eigen::RowVector3d(0.05, 0.05, 0.05);
+  const StaticsSummary s = solver.solve(bad);
+  EXPECT_EQ(s.status, StaticsStatus::INVALID_START);
+  EXPECT_NE(s.message.find("inverted"), std::string::npos) << s.message;
+  EXPECT_EQ(solver.positions(), solved);
+  MatX3 nan = as_positions(solved);
+  nan(3, 1) = std::nan("");
+  EXPECT_EQ(solver.solve(nan).status, StaticsStatus::INVALID_START);
+  EXPECT_THROW(solver.set_positions(bad), std::invalid_argument);
+}
+
+TEST(StaticsSolver, UnheldObjectFailsAsAStatusWithFinitePositions) {
+  auto mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.1, 0.02, 0.02), {5, 1, 1}));
+  auto problem = std::make_shared<StaticsProblem>(mesh);
+  problem->add_energy(std::make_shared<NeoHookeanEnergy>(mesh, Material{}));
+  problem->add_energy(std::make_shared<GravityEnergy>(*mesh, 40.0, Vec3(0, 0, -9.81)));
+  StaticsOptions opt;
+  opt.max_iterations = 8;
+  StaticsSolver solver(problem, opt);
+  const StaticsSummary s = solver.solve();  // free fall has no equilibrium
+  EXPECT_FALSE(s.converged());
+  EXPECT_TRUE(solver.positions().allFinite());
+  EXPECT_FALSE(s.message.empty());
+}
+
+TEST(StaticsSolver, MaxIterationsIsReported) {
+  BarScene scene({10, 2, 2});
+  StaticsOptions opt;
+  opt.max_iterations = 1;
+  StaticsSolver solver(scene.problem, opt);
+  const StaticsSummary s = solver.solve();
+  EXPECT_EQ(s.status, StaticsStatus::MAX_ITERATIONS);
+  EXPECT_EQ(s.iterations, 1);
+  EXPECT_EQ(s.residual_history.size(), 2u);
+}
+
+TEST(StaticsSolver, OptionsAreValidated) {
+  BarScene scene({4, 1, 1});
+  StaticsOptions opt;
+  opt.relative_tolerance = -1;
+  EXPECT_THROW(StaticsSolver(scene.problem, opt), std::invalid_argument);
+  opt = StaticsOptions{};
+  opt.linear_solver = "nope";
+  EXPECT_THROW(StaticsSolver(scene.problem, opt), std::invalid_argument);
+}
+
+TEST(StaticsSolver, AllLinearSolversAndProjectionModesAgree) {
+  BarScene scene({10, 2, 2});
+  VecX reference;
+  for (const std::string& name : available_linear_solvers())
+    for (PsdProjection mode : {PsdProjection::NEVER, PsdProjection::ALWAYS, PsdProjection::AUTO}) {
+      StaticsOptions opt;
+      opt.linear_solver = name;
+      opt.projection = mode;
+      opt.relative_tolerance = 1e-9;
+      StaticsSolver solver(scene.problem, opt);
+      const StaticsSummary s = solver.solve();
+      ASSERT_TRUE(s.converged()) << name << ": " << s.brief_report();
+      if (reference.size() == 0) reference = solver.positions();
+      EXPECT_LT((solver.positions() - reference).cwiseAbs().maxCoeff(), 1e-9) << name;
+    }
+}
+
+TEST(StaticsSolver, LargeAnchorMoveNeedsProjectionAndStillConverges) {
+  // twisting one end by 90 degrees at once: far from equilibrium, the exact Hessian is indefinite
+  BarScene scene({16, 2, 2});
+  StaticsSolver solver(scene.problem);
+  ASSERT_TRUE(solver.solve().converged());
+  MatX3 twisted = scene.anchor_rest;
+  for (Index k = 0; k < twisted.rows(); ++k)
+    if (twisted(k, 0) > 0) {
+      const double y = twisted(k, 1), z = twisted(k, 2);
+      twisted(k, 1) = -z;
+      twisted(k, 2) = y;
+      twisted(k, 0) -= 0.06;  // and push the ends 6 cm together
+    }
+  scene.anchors->set_targets(twisted);
+  const StaticsSummary s = solver.solve();
+  EXPECT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_TRUE(solver.positions().allFinite());
+  std::string why;
+  EXPECT_TRUE(scene.problem->is_admissible(solver.positions(), &why)) << why;
+}
+
+TEST(StaticsSolver, FixedNodesStayPut) {
+  BarScene scene({10, 2, 2});
+  StaticsSolver solver(scene.problem);
+  VecXi fixed(2);
+  fixed << 0, 1;
+  MatX3 at(2, 3);
+  at.row(0) = scene.mesh->rest_positions().row(0) + Eigen::RowVector3d(0, 0, 0.001);
+  at.row(1) = scene.mesh->rest_positions().row(1) + Eigen::RowVector3d(0, 0, 0.001);
+  solver.set_fixed_nodes(fixed, at);
+  const StaticsSummary s = solver.solve();
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  const auto x = as_positions(solver.positions());
+  EXPECT_EQ(Eigen::RowVector3d(x.row(0)), Eigen::RowVector3d(at.row(0)));
+  EXPECT_EQ(Eigen::RowVector3d(x.row(1)), Eigen::RowVector3d(at.row(1)));
+  EXPECT_THROW(solver.set_fixed_nodes(fixed, at.topRows(1)), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace pliant

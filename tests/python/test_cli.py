@@ -1,0 +1,70 @@
+"""The ``pliant`` command as a user runs it."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pliant
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "pliant.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_demo_prints_the_summary():
+    r = run("demo")
+    assert r.returncode == 0, r.stderr
+    for word in ("448 nodes", "1458 tetrahedra", "CONVERGED", "Newton iterations", "residual", "max sag", "time"):
+        assert word in r.stdout
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".vtu"])
+def test_demo_export(tmp_path, suffix):
+    path = tmp_path / f"demo{suffix}"
+    r = run("demo", "--export", str(path))
+    assert r.returncode == 0, r.stderr
+    assert path.is_file()
+    if suffix == ".npz":
+        data = pliant.load_state(path)
+        sag_mm = float(r.stdout.split("max sag")[1].split()[0])
+        sag = np.max(data["rest_positions"][:, 2] - data["positions"][:, 2])
+        assert sag * 1e3 == pytest.approx(sag_mm, abs=1e-3)
+    else:
+        assert pliant.io.read_tet_mesh(path).tets.shape == (1458, 4)
+
+
+def test_user_mistakes_exit_2_without_traceback(tmp_path):
+    r = run("demo", "--export", str(tmp_path / "x.txt"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and ".npz or .vtu" in r.stderr
+    r = run("demo", "--mesh", str(tmp_path / "nothere.msh"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "nothere.msh" in r.stderr
+    bad = tmp_path / "bad.msh"
+    bad.write_text("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 2 1 2\n")
+    r = run("demo", "--mesh", str(bad))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "bad.msh" in r.stderr
+    r = run("nonsense")
+    assert r.returncode == 2
+
+
+def test_help_everywhere():
+    for args in ([], ["demo"], ["bench"], ["mesh"]):
+        r = run(*args, "--help")
+        assert r.returncode == 0 and "usage" in r.stdout
+
+
+def test_bench_quick_runs_and_writes_csv(tmp_path):
+    csv = tmp_path / "bench.csv"
+    r = run("bench", "statics", "--quick", "--repeats", "1", "--csv", str(csv))
+    assert r.returncode == 0, r.stderr
+    lines = csv.read_text().strip().splitlines()
+    assert lines[0].startswith("case,tets,dofs,cold_ms")
+    assert len(lines) == 3  # header + the two quick cases
+
+
+def test_mesh_regenerates_identical_files(tmp_path):
+    r = run("mesh", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    for p in tmp_path.iterdir():
+        assert p.read_bytes() == (pliant.data.meshes_dir() / p.name).read_bytes()
