@@ -192,6 +192,8 @@ void bind_fem(nb::module_& m) {
       .def_rw("max_line_search_steps", &StaticsOptions::max_line_search_steps)
       .def_rw("armijo", &StaticsOptions::armijo)
       .def_rw("projection", &StaticsOptions::projection)
+      .def_rw("reuse_factorization", &StaticsOptions::reuse_factorization,
+              "Start a warm solve with the factorization held from the last one (when still valid).")
       .def_rw("linear_solver", &StaticsOptions::linear_solver,
               "'cholmod', 'cholmod_supernodal', 'cholmod_simplicial' or 'eigen'.");
 

@@ -198,16 +198,18 @@ def _to_array(
         return np.array(tokens, dtype=dtype)
     except (ValueError, OverflowError):
         pass
-    kind = "number" if np.dtype(dtype).kind == "f" else "integer"
     # Slow path, only taken for broken files: find the offending token.
-    for i, token in enumerate(tokens):
-        try:
-            np.array([token], dtype=dtype)
-        except (ValueError, OverflowError):
-            raise MeshFormatError(
-                path, line_of(i), f"invalid {kind} {_excerpt(token)} in {what}"
-            ) from None
-    raise MeshFormatError(path, None, f"invalid {kind} in {what}")
+    bad = next(i for i, token in enumerate(tokens) if not _parses(token, dtype))
+    kind = "number" if np.dtype(dtype).kind == "f" else "integer"
+    raise MeshFormatError(path, line_of(bad), f"invalid {kind} {_excerpt(tokens[bad])} in {what}")
+
+
+def _parses(token: str, dtype: type) -> bool:
+    try:
+        np.array([token], dtype=dtype)
+    except (ValueError, OverflowError):
+        return False
+    return True
 
 
 def _check_finite(
@@ -929,25 +931,19 @@ def read_vtu(path: PathLike) -> TetMeshData:
     ncells = _int_attribute(ctx, piece, "NumberOfCells")
 
     points_array = _child_array(ctx, piece, "Points", None)
-    points, point_line = _read_data_array(ctx, points_array, npoints, "points")
-    if points.ndim != 2 or points.shape[1] != 3:
-        components = points.shape[1] if points.ndim == 2 else 1
-        error(points_array, f'Points must have NumberOfComponents="3", got {components}')
+    points, point_line = _read_data_array(ctx, points_array, npoints, "points", components=3)
     points = points.astype(np.float64)
     _check_finite(path, points, lambda i: point_line(3 * i), lambda i: f"point {i}")
 
     conn_el = _child_array(ctx, piece, "Cells", "connectivity")
     offsets_el = _child_array(ctx, piece, "Cells", "offsets")
     types_el = _child_array(ctx, piece, "Cells", "types")
-    connectivity, conn_line = _read_data_array(ctx, conn_el, None, "connectivity")
-    offsets, offset_line = _read_data_array(ctx, offsets_el, ncells, "offsets")
-    types, _ = _read_data_array(ctx, types_el, ncells, "types")
+    connectivity, conn_line = _read_data_array(ctx, conn_el, None, "connectivity", components=1)
+    offsets, offset_line = _read_data_array(ctx, offsets_el, ncells, "offsets", components=1)
+    types, _ = _read_data_array(ctx, types_el, ncells, "types", components=1)
     for element, array in ((conn_el, connectivity), (offsets_el, offsets), (types_el, types)):
-        if array.dtype.kind not in "iu" or array.ndim != 1:
-            error(
-                element,
-                f"{element.get('Name')} must be a 1-component integer array, got type {element.get('type')!r}",
-            )
+        if array.dtype.kind not in "iu":
+            error(element, f"DataArray {element.get('Name')!r} must have an integer type, got {element.get('type')!r}")
     connectivity = connectivity.astype(np.int64)
     offsets = offsets.astype(np.int64)
     starts = np.concatenate([[0], offsets[:-1]])
@@ -1028,8 +1024,7 @@ def _parse_xml(path: PathLike, raw: bytes) -> _Xml:
         element.text = "".join(chunks.pop(element))
 
     def text(data: str) -> None:
-        if not stack:  # whitespace outside the root element
-            return
+        # expat reports character data only inside the root element.
         element = stack[-1]
         xml.text_lines.setdefault(element, parser.CurrentLineNumber)
         chunks[element].append(data)
@@ -1091,13 +1086,14 @@ def _read_attribute_arrays(ctx: _VtuContext, container: ET.Element | None, rows:
 
 
 def _read_data_array(
-    ctx: _VtuContext, element: ET.Element, rows: int | None, what: str
+    ctx: _VtuContext, element: ET.Element, rows: int | None, what: str, components: int | None = None
 ) -> tuple[np.ndarray, LineOf]:
     """Decode one DataArray.
 
     Returns the values, shape (rows,) or (rows, k) for k components (flat
     when ``rows`` is None), in native byte order, and a function mapping a
     flat value index to its line (None inside binary payloads).
+    ``components``, if given, is the required NumberOfComponents.
     """
     name = element.get("Name", what)
     line = ctx.xml.lines[element]
@@ -1109,9 +1105,9 @@ def _read_data_array(
     if type_name not in _VTK_TYPES:
         error(f"unsupported type {type_name!r} (supported: {', '.join(_VTK_TYPES)})")
     dtype = np.dtype(_VTK_TYPES[type_name])
-    components = _int_attribute(ctx, element, "NumberOfComponents", default=1)
-    if components == 0:
-        error("NumberOfComponents must be at least 1")
+    width = _int_attribute(ctx, element, "NumberOfComponents", default=1)
+    if width == 0 or (components is not None and width != components):
+        error(f'NumberOfComponents must be {components or "at least 1"}, got {width}')
     fmt = element.get("format", "ascii")
     if fmt == "ascii":
         text = element.text or ""
@@ -1142,12 +1138,10 @@ def _read_data_array(
     else:
         error(f"unknown format {fmt!r} (expected ascii, binary or appended)")
     if rows is None:
-        if components != 1:
-            error(f"expected NumberOfComponents=\"1\", got {components}")
         return values, line_of
-    if values.size != rows * components:
-        error(f"has {values.size} values, expected {rows * components} ({rows} {what} x {components} components)")
-    return (values if components == 1 else values.reshape(rows, components)), line_of
+    if values.size != rows * width:
+        error(f"has {values.size} values, expected {rows * width} ({rows} {what} x {width} components)")
+    return (values if width == 1 else values.reshape(rows, width)), line_of
 
 
 def _no_line(index: int) -> None:
@@ -1157,11 +1151,9 @@ def _no_line(index: int) -> None:
 
 def _token_line_function(first_line: int, text: str) -> LineOf:
     def line_of(index: int) -> int:
-        # Only used to report errors, so a linear scan is fine.
-        for k, match in enumerate(re.finditer(r"\S+", text)):
-            if k == index:
-                return first_line + text.count("\n", 0, match.start())
-        return first_line + text.count("\n")
+        # Only used to report errors, so rescanning the text is fine.
+        match = next(itertools.islice(re.finditer(r"\S+", text), index, None))
+        return first_line + text.count("\n", 0, match.start())
 
     return line_of
 
@@ -1183,10 +1175,10 @@ def _base64_stream(text: str, ctx: _VtuContext, error: Callable[..., NoReturn]) 
             error(f"invalid base64 data ({e})", None)
 
     def prefix(nbytes: int) -> bytes:
-        chars = 4 * math.ceil(nbytes / 3)
-        if len(text) < chars:
+        decoded = decode(text[: 4 * math.ceil(nbytes / 3)])[:nbytes]
+        if len(decoded) < nbytes:
             error("binary payload is truncated (header incomplete)", None)
-        return decode(text[:chars])[:nbytes]
+        return decoded
 
     header_bytes = size
     if ctx.compressor:
@@ -1371,13 +1363,19 @@ class _MeditTokens:
             self.error(index, f"expected an integer >= 0 after {_excerpt(context)}, got {_excerpt(token)}")
         return value
 
-    def table(self, count: int, width: int, dtype: type, context: str) -> tuple[np.ndarray, int]:
-        """``count`` entries of ``width`` tokens as a (count, width) array."""
+    def table(self, count: int, dtypes: list[type], context: str) -> tuple[list[np.ndarray], int]:
+        """``count`` entries, one token per dtype each: returns the columns
+        and the index of the first token."""
+        width = len(dtypes)
         words, start = self.take(count * width, context)
-        return (
-            _to_array(self.path, words, dtype, context, lambda i: self.line_of(start + i)).reshape(count, width),
-            start,
-        )
+        columns = [
+            _to_array(self.path, words[c::width], dtype, context, self._column_line(start, width, c))
+            for c, dtype in enumerate(dtypes)
+        ]
+        return columns, start
+
+    def _column_line(self, start: int, width: int, column: int) -> LineOf:
+        return lambda i: self.line_of(start + width * i + column)
 
 
 def read_medit(path: PathLike) -> TetMeshData:
@@ -1404,8 +1402,8 @@ def read_medit(path: PathLike) -> TetMeshData:
         tokens.error(version_index, f"unsupported MeshVersionFormatted {version} (supported: 1, 2)")
 
     dimension = None
-    vertices: tuple[np.ndarray, int] | None = None
-    tetrahedra: tuple[np.ndarray, int] | None = None
+    vertices: tuple[list[np.ndarray], int] | None = None
+    tetrahedra: tuple[list[np.ndarray], int] | None = None
     while True:
         if tokens.pos >= len(tokens.tokens):
             tokens.error(tokens.pos, "missing 'End' keyword at end of file")
@@ -1426,9 +1424,11 @@ def read_medit(path: PathLike) -> TetMeshData:
         if key in ("vertices", "tetrahedra") and (vertices if key == "vertices" else tetrahedra) is not None:
             tokens.error(keyword_index, f"duplicate '{keyword}' section")
         if key == "vertices":
-            vertices = tokens.table(tokens.count(keyword), 4, np.float64, keyword)
+            # x y z ref
+            vertices = tokens.table(tokens.count(keyword), [np.float64] * 3 + [np.int64], keyword)
         elif key == "tetrahedra":
-            tetrahedra = tokens.table(tokens.count(keyword), 5, np.int64, keyword)
+            # four 1-based vertex indices, ref
+            tetrahedra = tokens.table(tokens.count(keyword), [np.int64] * 5, keyword)
         elif key == "tetrahedrap2":
             tokens.error(keyword_index, "second-order tetrahedra are not supported (TetrahedraP2)")
         elif key in _MEDIT_SKIPPED:
@@ -1441,18 +1441,13 @@ def read_medit(path: PathLike) -> TetMeshData:
 
     if vertices is None:
         tokens.error(end_index, "no 'Vertices' section")
-    if tetrahedra is None or len(tetrahedra[0]) == 0:
+    if tetrahedra is None or len(tetrahedra[0][0]) == 0:
         where = end_index if tetrahedra is None else tetrahedra[1] - 1  # 'End', or the count 0
         tokens.error(where, "no tetrahedra ('Tetrahedra' section missing or empty)")
-    (vertex_table, vertex_start), (tet_table, tet_start) = vertices, tetrahedra
-    points = vertex_table[:, :3]
+    (vertex_columns, vertex_start), (tet_columns, tet_start) = vertices, tetrahedra
+    points = np.column_stack(vertex_columns[:3])
     _check_finite(path, points, lambda i: tokens.line_of(vertex_start + 4 * i), lambda i: f"vertex {i + 1}")
-    vertex_refs = vertex_table[:, 3]
-    bad = np.flatnonzero(vertex_refs != np.round(vertex_refs))
-    if bad.size:
-        index = vertex_start + 4 * int(bad[0]) + 3
-        tokens.error(index, f"vertex reference must be an integer, got {_excerpt(tokens.tokens[index])}")
-    tets = tet_table[:, :4] - 1
+    tets = np.column_stack(tet_columns[:4]) - 1
     n = len(points)
     bad = np.flatnonzero(((tets < 0) | (tets >= n)).ravel())
     if bad.size:
@@ -1462,8 +1457,8 @@ def read_medit(path: PathLike) -> TetMeshData:
     return _mesh(
         points,
         tets,
-        {"medit:ref": vertex_refs.astype(np.int64)},
-        {"medit:ref": tet_table[:, 4].copy()},
+        {"medit:ref": vertex_columns[3]},
+        {"medit:ref": tet_columns[4]},
     )
 
 

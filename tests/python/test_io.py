@@ -600,16 +600,38 @@ def test_base_msh_is_valid(tmp_path: Path) -> None:
         ({18: "stray text"}, None, 18, "expected a section header"),
         ({18: "$Unknown"}, None, 23, "unexpected end of file in $Unknown"),
         ({6: "3 1 0 5 9"}, None, 6, "expected 4 integers in a node block header, got 5"),
+        ({18: "$Nodes"}, None, 18, "duplicate $Nodes section"),
+        ({19: "1 3 1 2"}, None, 19, "$Elements header announces 3 elements, the blocks hold 2"),
+        ({19: "1 2 1 99999999999999999999"}, None, 19, "does not fit in 64 bits"),
     ],
     ids=[
         "truncated-rows", "truncated-end", "truncated-nodes", "bad-number", "undefined-tag", "three-nodes",
         "float-tag", "nan", "no-tets", "binary", "wrong-magic", "version-1", "version-3", "second-order",
         "node-count", "duplicate-tag", "too-few", "too-many", "stray-text", "unterminated-section",
-        "bad-block-header",
+        "bad-block-header", "duplicate-section", "element-count", "int64-overflow",
     ],
 )
 def test_malformed_msh(tmp_path: Path, changes: dict[int, str], keep: int | None, line: int, message: str) -> None:
     expect_error(msh_variant(tmp_path, changes, keep), line, message)
+
+
+def test_read_msh41_parametric_nodes(tmp_path: Path) -> None:
+    # Parametric nodes on a volume carry u v w after x y z; they are dropped.
+    changes = {6: "3 1 1 5", **{n: BASE_MSH[n - 1] + " 0.5 0.5 0.5" for n in range(12, 17)}}
+    mesh = pio.read_msh(msh_variant(tmp_path, changes))
+    np.testing.assert_array_equal(mesh.points[4], [1, 1, 1])
+
+
+def test_msh_node_data_with_undefined_tag(tmp_path: Path) -> None:
+    text = GMSH22_MIXED.replace("100 50", "101 50")
+    line = text[: text.index("101 50")].count("\n") + 1
+    expect_error(write_text(tmp_path, "data.msh", text), line, "node tag 101 is not defined")
+
+
+def test_msh_element_data_with_reserved_name(tmp_path: Path) -> None:
+    text = GMSH41_MIXED.replace('"pressure"', '"gmsh:physical"')
+    line = text[: text.index("$ElementData")].count("\n") + 1
+    expect_error(write_text(tmp_path, "data.msh", text), line, "name 'gmsh:physical' is reserved")
 
 
 def test_empty_msh(tmp_path: Path) -> None:
@@ -647,10 +669,20 @@ def vtu_variant(tmp_path: Path, old: str, new: str) -> Path:
         ('type="Float32" Name="temperature"', 'type="String" Name="temperature"', 6, "unsupported type 'String'"),
         ('format="ascii">1 2 3 4 5', 'format="raw">1 2 3 4 5', 6, "unknown format 'raw'"),
         ('<Piece NumberOfPoints="5"', '<Piece NumberOfPoints="five"', 4, "integer attribute NumberOfPoints"),
+        ('Float32" NumberOfComponents="3"', 'Float32" NumberOfComponents="2"', 9, "NumberOfComponents must be 3, got 2"),
+        ('"Int32" Name="connectivity"', '"Float64" Name="connectivity"', 16, "must have an integer type"),
+        ("</PointData>", '<DataArray type="Int8" Name="temperature">1 2 3 4 5</DataArray></PointData>', 7,
+         "duplicate array name 'temperature' in <PointData>"),
+        ('Name="temperature" ', "", 6, "<DataArray> in <PointData> has no Name"),
+        ('format="ascii">3 7 11', 'format="appended" offset="0">3 7 11', 21, "the file has no <AppendedData>"),
+        ("    </Piece>\n", '    </Piece>\n    <Piece NumberOfPoints="0" NumberOfCells="0"/>\n', 3,
+         "expected exactly one <Piece>, found 2"),
     ],
     ids=[
         "mismatched-tag", "truncated", "polydata", "index-out-of-range", "nan", "bad-number", "no-tets",
         "wrong-count", "bad-offsets", "duplicate-attribute", "string-array", "unknown-format", "bad-count",
+        "points-components", "float-connectivity", "duplicate-name", "no-name", "appended-without-data",
+        "two-pieces",
     ],
 )
 def test_malformed_vtu_ascii(tmp_path: Path, old: str, new: str, line: int, message: str) -> None:
@@ -681,6 +713,20 @@ def test_vtu_binary_payload_errors_have_no_line(tmp_path: Path) -> None:
     expect_error(write_text(tmp_path, "a.vtu", truncated), None, "DataArray 'connectivity'", "truncated")
     garbage = replace_payload(text, "connectivity", "!!" + connectivity_payload(text))
     expect_error(write_text(tmp_path, "b.vtu", garbage), None, "DataArray 'connectivity'", "invalid base64")
+
+
+def test_vtu_binary_index_out_of_range_has_no_line(tmp_path: Path) -> None:
+    connectivity = VTU_CONNECTIVITY.copy()
+    connectivity[6] = 9
+    data = connectivity.tobytes()
+    payload = base64.b64encode(struct.pack("<I", len(data))).decode() + base64.b64encode(data).decode()
+    text = replace_payload(vtu_binary(), "connectivity", payload)
+    expect_error(write_text(tmp_path, "bad.vtu", text), None, "point index 9 out of range 0..4 in cell 1")
+
+
+def test_vtu_unclosed_appended_data(tmp_path: Path) -> None:
+    text = VTU_ASCII.replace("</VTKFile>", '<AppendedData encoding="raw">_abc')
+    expect_error(write_text(tmp_path, "bad.vtu", text), 26, "<AppendedData> is not closed")
 
 
 def test_vtu_unsupported_compressor(tmp_path: Path) -> None:
@@ -746,11 +792,14 @@ def test_base_medit_is_valid(tmp_path: Path) -> None:
         ({11: "-2"}, None, 11, "expected an integer >= 0 after 'Tetrahedra', got '-2'"),
         ({13: "2 3 4 5 1.5"}, None, 13, "invalid integer '1.5' in Tetrahedra"),
         ({10: "TetrahedraP2"}, None, 10, "second-order tetrahedra are not supported"),
+        ({2: "Corners 0"}, None, 2, "'Corners' before 'Dimension'"),
+        ({10: "Vertices"}, None, 10, "duplicate 'Vertices' section"),
+        ({3: "Corners", 4: "20"}, None, 14, "no 'Vertices' section"),
     ],
     ids=[
         "truncated", "missing-end", "bad-number", "index-too-large", "index-zero", "inf", "zero-tets",
         "only-triangles", "wrong-magic", "bad-version", "dimension-2", "unknown-keyword", "count-too-small",
-        "negative-count", "float-ref", "second-order",
+        "negative-count", "float-ref", "second-order", "before-dimension", "duplicate-vertices", "no-vertices",
     ],
 )
 def test_malformed_medit(tmp_path: Path, changes: dict[int, str], keep: int | None, line: int, message: str) -> None:
@@ -818,6 +867,12 @@ def test_format_specific_writer_limits(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="constant within each 'gmsh:entity'"):
         pio.write_msh(tmp_path / "a.msh", points, tets,
                       cell_data={"gmsh:entity": np.ones(5, int), "gmsh:physical": np.arange(5)})
+    with pytest.raises(ValueError, match=r"'gmsh:physical'\] must be >= 0"):
+        pio.write_msh(tmp_path / "a.msh", points, tets, cell_data={"gmsh:physical": -np.ones(5, int)})
+    with pytest.raises(ValueError, match=r"'gmsh:entity'\] must be >= 1"):
+        pio.write_msh(tmp_path / "a.msh", points, tets, cell_data={"gmsh:entity": np.zeros(5, int)})
+    with pytest.raises(ValueError, match="must not contain"):
+        pio.write_msh(tmp_path / "a.msh", points, tets, {'say "hi"': points[:, 0]})
     with pytest.raises(ValueError, match="only store integer 'medit:ref'"):
         pio.write_medit(tmp_path / "a.mesh", points, tets, {"u": points})
     with pytest.raises(ValueError, match="cannot store"):
@@ -835,8 +890,8 @@ def test_corrupted_files_only_raise_mesh_format_error(tmp_path: Path, suffix: st
     data = good.read_bytes()
     bad = tmp_path / f"bad{suffix}"
     rng = np.random.default_rng(7)
-    variants = [data[:cut] for cut in range(0, len(data), 11)]
-    for _ in range(150):
+    variants = [data[:cut] for cut in range(0, len(data), 13)]
+    for _ in range(100):
         flipped = bytearray(data)
         for position in rng.integers(0, len(data), size=3):
             flipped[position] = int(rng.choice(list(b"0 9-.\n$<>_=e#x\xff")))

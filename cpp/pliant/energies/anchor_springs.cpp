@@ -29,6 +29,7 @@ void AnchorSprings::set_targets(ConstRef<MatX3> targets) {
 void AnchorSprings::set_stiffness(double stiffness) {
   if (!(stiffness > 0.0) || !std::isfinite(stiffness))
     throw_invalid("AnchorSprings: stiffness must be positive and finite (N/m), got ", stiffness);
+  if (stiffness != stiffness_) ++revision_;
   stiffness_ = stiffness;
 }
 

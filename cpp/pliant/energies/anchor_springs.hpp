@@ -28,6 +28,8 @@ class AnchorSprings final : public Energy {
   /// Change K (N/m), > 0.
   void set_stiffness(double stiffness);
 
+  std::uint64_t hessian_revision() const override { return revision_; }
+
   const VecXi& nodes() const { return nodes_; }
   const MatX3& targets() const { return targets_; }
   double stiffness() const { return stiffness_; }
@@ -37,6 +39,7 @@ class AnchorSprings final : public Energy {
   VecXi nodes_;
   MatX3 targets_;
   double stiffness_;
+  std::uint64_t revision_ = 0;
   std::vector<BlockSlot> slots_;
 };
 

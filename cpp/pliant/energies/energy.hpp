@@ -5,6 +5,7 @@
 #include <pliant/common/types.hpp>
 #include <pliant/linalg/block_assembler.hpp>
 
+#include <cstdint>
 #include <string>
 
 namespace pliant {
@@ -28,6 +29,9 @@ class Energy {
   virtual void declare_pattern(BlockAssembler& H) const = 0;
   /// Cache slots into the frozen pattern of H. Called after H.finalize().
   virtual void bind(const BlockAssembler& H) = 0;
+  /// Counter that changes whenever a parameter change alters the Hessian (e.g. a stiffness);
+  /// moving targets does not. Lets the solver reuse a factorization across solves.
+  virtual std::uint64_t hessian_revision() const { return 0; }
   /// Whether x is admissible for this term; when not, *why names the reason (element index).
   virtual bool is_admissible(const VecX& x, std::string* why) const {
     (void)x;

@@ -30,6 +30,12 @@ BlockAssembler& StaticsProblem::assembler() {
   return *assembler_;
 }
 
+std::uint64_t StaticsProblem::hessian_revision() const {
+  std::uint64_t r = static_cast<std::uint64_t>(energies_.size()) << 40;
+  for (const auto& e : energies_) r += e->hessian_revision();
+  return r;
+}
+
 double StaticsProblem::value(const VecX& x) const {
   double E = 0.0;
   for (const auto& e : energies_) {

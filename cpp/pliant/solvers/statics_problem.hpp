@@ -37,6 +37,8 @@ class StaticsProblem {
   BlockAssembler& assembler();
   /// Incremented whenever the pattern is rebuilt.
   int pattern_version() const { return pattern_version_; }
+  /// Changes whenever a term's Hessian-affecting parameters change, or terms are added.
+  std::uint64_t hessian_revision() const;
 
   /// The force that tolerances are relative to (N): the total weight of the object when a
   /// gravity term is present, else E h^2 of the stiffest elastic term (the force that strains

@@ -93,6 +93,7 @@ void StaticsSolver::ensure_pattern() {
   if (analyzed_version_ != problem_->pattern_version()) {
     linear_->analyze_pattern(H.matrix());
     analyzed_version_ = problem_->pattern_version();
+    factor_current_ = false;
     fixed_version_ = -1;
     diag_idx_.clear();
     for (int c = 0; c < H.matrix().cols(); ++c) diag_idx_.push_back(H.value_index(c, c));
@@ -169,6 +170,7 @@ StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
   PLIANT_CHECK_SIZE(start.rows(), problem_->mesh().num_nodes(), "StaticsSolver.solve: rows of start");
   const VecX keep = x_;
   x_ = flatten(start);
+  factor_current_ = false;
   StaticsSummary s = solve();
   if (s.status == StaticsStatus::INVALID_START) x_ = keep;  // a rejected start loses nothing
   return s;
@@ -177,8 +179,11 @@ StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
 StaticsSummary StaticsSolver::solve() {
   Timer total;
   StaticsSummary s;
-  factor_current_ = false;
   ensure_pattern();
+  // the held factorization is still the Hessian at x_ unless something changed it
+  const bool reuse = options_.reuse_factorization && factor_current_ &&
+                     factor_revision_ == problem_->hessian_revision();
+  factor_current_ = false;
   s.tolerance = options_.relative_tolerance * problem_->reference_force();
 
   VecX x = x_;
@@ -203,14 +208,17 @@ StaticsSummary StaticsSolver::solve() {
   for (int it = 0;; ++it) {
     s.residual = max_nodal_force(g);
     s.residual_history.push_back(s.residual);
-    bool exact = false;
-    const bool project = options_.projection == PsdProjection::ALWAYS;
-    if (!factorize_current(x, project, s, &exact)) {
-      s.status = StaticsStatus::LINEAR_SOLVE_FAILED;
-      s.message = "the Hessian is not positive definite even regularised (is the object held?)";
-      break;
+    if (!(it == 0 && reuse)) {
+      bool exact = false;
+      const bool project = options_.projection == PsdProjection::ALWAYS;
+      if (!factorize_current(x, project, s, &exact)) {
+        s.status = StaticsStatus::LINEAR_SOLVE_FAILED;
+        s.message = "the Hessian is not positive definite even regularised (is the object held?)";
+        break;
+      }
+      factor_exact_ = exact;
+      factor_revision_ = problem_->hessian_revision();
     }
-    factor_exact_ = exact;
     factor_current_ = true;
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
@@ -278,6 +286,7 @@ bool StaticsSolver::factorize_exact_hessian() {
   apply_fixed_to_matrix();
   factor_current_ = linear_->factorize(problem_->assembler().matrix());
   factor_exact_ = factor_current_;
+  factor_revision_ = problem_->hessian_revision();
   return factor_current_;
 }
 

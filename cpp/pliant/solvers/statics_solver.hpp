@@ -28,6 +28,9 @@ struct StaticsOptions {
   double armijo = 1e-4;               ///< sufficient-decrease constant
   PsdProjection projection = PsdProjection::AUTO;
   std::string linear_solver = default_linear_solver();  ///< see make_linear_solver
+  /// A warm solve starting where the last one ended takes its first step with the factorization
+  /// already held there, when no Hessian-affecting parameter changed (moved targets do not).
+  bool reuse_factorization = true;
   /// @returns false and fills *why when an option is out of range.
   bool is_valid(std::string* why) const;
 };
@@ -122,6 +125,7 @@ class StaticsSolver {
   std::vector<char> dof_fixed_;
   std::vector<int> fixed_offdiag_idx_, fixed_diag_idx_, diag_idx_;
   int fixed_version_ = -1;
+  std::uint64_t factor_revision_ = 0;
   bool factor_exact_ = false;
   bool factor_current_ = false;
 };

@@ -66,6 +66,25 @@ TEST(StaticsSolver, WarmResolveAfterSmallAnchorMoveTakesFewIterations) {
   const StaticsSummary s = solver.solve();
   ASSERT_TRUE(s.converged()) << s.brief_report();
   EXPECT_LE(s.iterations, 3);
+  // the first step reused the factorization held at the previous solution
+  EXPECT_EQ(s.factorizations, s.iterations);
+  EXPECT_TRUE(solver.has_exact_factorization());
+}
+
+TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
+  BarScene scene({10, 2, 2});
+  StaticsSolver solver(scene.problem);
+  ASSERT_TRUE(solver.solve().converged());
+  scene.anchors->set_stiffness(2.0 * scene.anchors->stiffness());
+  const StaticsSummary s = solver.solve();
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_EQ(s.factorizations, s.iterations + 1);
+  // same answer as a solver that never reused anything
+  StaticsOptions fresh;
+  fresh.reuse_factorization = false;
+  StaticsSolver other(scene.problem, fresh);
+  ASSERT_TRUE(other.solve().converged());
+  EXPECT_LT((other.positions() - solver.positions()).cwiseAbs().maxCoeff(), 1e-8);  // both within tolerance
 }
 
 TEST(StaticsSolver, FactorizationAtSolutionIsTheExactHessian) {
