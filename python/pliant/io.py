@@ -27,6 +27,8 @@ Format-specific labels travel as data arrays with reserved names:
   the format cannot store anything else.
 * VTU stores any numeric array with its dtype.
 
+Arrays of shape (n, 1) are written as one component and read back as (n,).
+
 Every malformed or unsupported file raises :class:`MeshFormatError` with the
 path and, where the format is line-based, the 1-based line number.
 """
@@ -190,9 +192,7 @@ def _excerpt(text: str) -> str:
     return repr(text if len(text) <= 40 else text[:40] + "...")
 
 
-def _to_array(
-    path: PathLike, tokens: list[str], dtype: type, what: str, line_of: LineOf
-) -> np.ndarray:
+def _to_array(path: PathLike, tokens: list[str], dtype: type, what: str, line_of: LineOf) -> np.ndarray:
     """Convert string tokens to a 1-D array, naming the first bad token."""
     try:
         return np.array(tokens, dtype=dtype)
@@ -212,16 +212,12 @@ def _parses(token: str, dtype: type) -> bool:
     return True
 
 
-def _check_finite(
-    path: PathLike, points: np.ndarray, line_of: LineOf, label: Callable[[int], str]
-) -> None:
+def _check_finite(path: PathLike, points: np.ndarray, line_of: LineOf, label: Callable[[int], str]) -> None:
     """Reject NaN/inf coordinates; ``label(i)`` names point i in the message."""
     bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
     if bad.size:
         i = int(bad[0])
-        raise MeshFormatError(
-            path, line_of(i), f"non-finite coordinate in {label(i)}: {points[i].tolist()}"
-        )
+        raise MeshFormatError(path, line_of(i), f"non-finite coordinate in {label(i)}: {points[i].tolist()}")
 
 
 def _mesh(points: np.ndarray, tets: np.ndarray, point_data: ArrayDict, cell_data: ArrayDict) -> TetMeshData:
@@ -269,9 +265,7 @@ def _prepare_write(
     out_of_range = (cells < 0) | (cells >= pts.shape[0])
     if out_of_range.any():
         row = int(np.flatnonzero(out_of_range.any(axis=1))[0])
-        raise ValueError(
-            f"tets row {row} = {cells[row].tolist()} has an index outside 0..{pts.shape[0] - 1}"
-        )
+        raise ValueError(f"tets row {row} = {cells[row].tolist()} has an index outside 0..{pts.shape[0] - 1}")
     return (
         pts,
         cells,
@@ -280,9 +274,7 @@ def _prepare_write(
     )
 
 
-def _prepare_data(
-    argument: str, data: Mapping[str, np.ndarray] | None, rows: int, symbol: str
-) -> ArrayDict:
+def _prepare_data(argument: str, data: Mapping[str, np.ndarray] | None, rows: int, symbol: str) -> ArrayDict:
     result: ArrayDict = {}
     for name, values in (data or {}).items():
         if not isinstance(name, str) or not name:
@@ -503,7 +495,8 @@ def _read_msh_header(cursor: _MshLines) -> str:
     if parts[0] not in versions:
         cursor.error(number, f"MSH version {_excerpt(parts[0])} is not supported (supported: 4.1, 4.0, 2.2)")
     if parts[1] != "0":
-        cursor.error(number, f"binary .msh files are not supported (file-type {_excerpt(parts[1])}); save the mesh as ASCII")
+        reason = f"binary .msh files are not supported (file-type {_excerpt(parts[1])}); save the mesh as ASCII"
+        cursor.error(number, reason)
     cursor.to_int(number, parts[2], "$MeshFormat data-size")
     cursor.expect_end("MeshFormat")
     return versions[parts[0]]
@@ -526,9 +519,7 @@ def _read_msh_nodes(cursor: _MshLines, state: _MshState, header_line: int) -> No
         cursor.error(number, f"$Nodes header announces {total} nodes, the blocks hold {found}")
 
 
-def _read_msh_node_block(
-    cursor: _MshLines, state: _MshState, count: int, dim: int, parametric: bool
-) -> None:
+def _read_msh_node_block(cursor: _MshLines, state: _MshState, count: int, dim: int, parametric: bool) -> None:
     """One block of nodes: MSH 4.1 lists the tags, then the coordinates;
     4.0 and 2.2 put ``tag x y z`` on one line. Parametric coordinates
     (one per entity dimension) are accepted and dropped."""
@@ -577,7 +568,10 @@ def _read_msh_elements(cursor: _MshLines, state: _MshState, header_line: int) ->
             if len(row) != 5:
                 cursor.error(line, f"expected 4 node tags for a tetrahedron, got {len(row) - 1}")
         table = _to_array(
-            cursor.path, list(itertools.chain.from_iterable(rows)), np.int64, "tetrahedron tags",
+            cursor.path,
+            list(itertools.chain.from_iterable(rows)),
+            np.int64,
+            "tetrahedron tags",
             _row_line(numbers, 5),
         ).reshape(-1, 5)
         state.tet_tags.append(table[:, 0])
@@ -661,7 +655,10 @@ def _read_msh_data(cursor: _MshLines, state: _MshState, header_line: int, sectio
     cursor.check_widths(rows, numbers, 1 + ncomp, f"a ${section} line")
     tags = _to_array(cursor.path, [r[0] for r in rows], np.int64, f"${section} tags", _row_line(numbers, 1))
     values = _to_array(
-        cursor.path, [t for r in rows for t in r[1:]], np.float64, f"${section} values",
+        cursor.path,
+        [t for r in rows for t in r[1:]],
+        np.float64,
+        f"${section} values",
         _row_line(numbers, ncomp),
     ).reshape(count, ncomp)
     name = strings[0].strip('"') if strings else f"{section}{len(state.data)}"
@@ -951,7 +948,8 @@ def read_vtu(path: PathLike) -> TetMeshData:
     if bad.size:
         c = int(bad[0])
         raise MeshFormatError(
-            path, offset_line(c),
+            path,
+            offset_line(c),
             f"offset {offsets[c]} of cell {c} is not between the previous offset {starts[c]} "
             f"and the connectivity length {len(connectivity)}",
         )
@@ -971,7 +969,8 @@ def read_vtu(path: PathLike) -> TetMeshData:
     if bad.size:
         k = int(flat_index.ravel()[bad[0]])
         raise MeshFormatError(
-            path, conn_line(k),
+            path,
+            conn_line(k),
             f"point index {connectivity[k]} out of range 0..{npoints - 1} in cell {int(tet_cells[bad[0] // 4])}",
         )
 
@@ -1051,7 +1050,8 @@ def _int_attribute(ctx: _VtuContext, element: ET.Element, name: str, default: in
         number = -1
     if not 0 <= number <= _INT64_MAX:
         raise MeshFormatError(
-            ctx.path, ctx.xml.lines[element],
+            ctx.path,
+            ctx.xml.lines[element],
             f"<{element.tag}> needs a non-negative integer attribute {name}, got {value!r}",
         )
     return number
@@ -1065,7 +1065,7 @@ def _child_array(ctx: _VtuContext, piece: ET.Element, parent: str, name: str | N
     for array in container.findall("DataArray"):
         if name is None or array.get("Name") == name:
             return array
-    wanted = "a <DataArray>" if name is None else f"a <DataArray Name=\"{name}\">"
+    wanted = "a <DataArray>" if name is None else f'a <DataArray Name="{name}">'
     raise MeshFormatError(ctx.path, ctx.xml.lines[container], f"<{parent}> has no {wanted}")
 
 
@@ -1107,7 +1107,7 @@ def _read_data_array(
     dtype = np.dtype(_VTK_TYPES[type_name])
     width = _int_attribute(ctx, element, "NumberOfComponents", default=1)
     if width == 0 or (components is not None and width != components):
-        error(f'NumberOfComponents must be {components or "at least 1"}, got {width}')
+        error(f"NumberOfComponents must be {components or 'at least 1'}, got {width}")
     fmt = element.get("format", "ascii")
     if fmt == "ascii":
         text = element.text or ""
@@ -1286,8 +1286,8 @@ def _vtu_array(name: str, values: np.ndarray) -> list[str]:
     components = 1 if values.ndim == 1 else values.shape[1]
     type_name = _VTK_NAMES[values.dtype.newbyteorder("=")]
     head = (
-        f"        <DataArray type=\"{type_name}\" Name={quoteattr(name)} "
-        f"NumberOfComponents=\"{components}\" format=\"ascii\">"
+        f'        <DataArray type="{type_name}" Name={quoteattr(name)} '
+        f'NumberOfComponents="{components}" format="ascii">'
     )
     body = ["          " + row for row in _format_rows(values)]
     return [head, *body, "        </DataArray>"]
@@ -1434,7 +1434,8 @@ def read_medit(path: PathLike) -> TetMeshData:
         elif key in _MEDIT_SKIPPED:
             tokens.take(tokens.count(keyword) * _MEDIT_SKIPPED[key], keyword)
         elif re.fullmatch(r"[-+.\deE]+", keyword):
-            tokens.error(keyword_index, f"expected a keyword, got the number {_excerpt(keyword)} (entry count too small?)")
+            reason = f"expected a keyword, got the number {_excerpt(keyword)} (entry count too small?)"
+            tokens.error(keyword_index, reason)
         else:
             tokens.error(keyword_index, f"unknown keyword {_excerpt(keyword)}")
     end_index = keyword_index

@@ -63,7 +63,7 @@ def write_text(tmp_path: Path, name: str, text: str) -> Path:
     return path
 
 
-def expect_error(path: Path, line: int | None, *fragments: str) -> pio.MeshFormatError:
+def expect_error(path: Path, line: int | None, *fragments: str) -> None:
     """Reading ``path`` must raise MeshFormatError at ``line`` naming ``fragments``."""
     with pytest.raises(pio.MeshFormatError) as info:
         pio.read_tet_mesh(path)
@@ -74,7 +74,6 @@ def expect_error(path: Path, line: int | None, *fragments: str) -> pio.MeshForma
     assert str(error).startswith(prefix), str(error)
     for fragment in fragments:
         assert fragment in str(error), str(error)
-    return error
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -355,8 +354,14 @@ VTU_TYPES = np.array([5, 10, 10], dtype=np.uint8)
 VTU_CELL_IDS = np.array([100, 200, 300], dtype=np.int32)
 
 
-def vtu_binary(header: str = "UInt32", block_size: int | None = None, big_endian: bool = False,
-               joint: bool = False, points_dtype: str = "Float64", compressor: str = "zlib") -> str:
+def vtu_binary(
+    header: str = "UInt32",
+    block_size: int | None = None,
+    big_endian: bool = False,
+    joint: bool = False,
+    points_dtype: str = "Float64",
+    compressor: str = "zlib",
+) -> str:
     """A .vtu with base64 binary DataArrays, compressed ("zlib" or "lzma") in
     blocks of ``block_size`` bytes when given. ``joint`` encodes header and
     data in one base64 run instead of VTK's two."""
@@ -428,8 +433,16 @@ def check_vtu_mixed(mesh: pio.TetMeshData) -> None:
         {"block_size": 16, "big_endian": True, "joint": True},
         {"block_size": 24, "compressor": "lzma"},
     ],
-    ids=["uint32", "uint64", "joint-base64", "big-endian-float32", "zlib", "zlib-uint64-full-blocks", "zlib-big-joint",
-         "lzma"],
+    ids=[
+        "uint32",
+        "uint64",
+        "joint-base64",
+        "big-endian-float32",
+        "zlib",
+        "zlib-uint64-full-blocks",
+        "zlib-big-joint",
+        "lzma",
+    ],
 )
 def test_read_vtu_binary(tmp_path: Path, options: dict) -> None:
     check_vtu_mixed(pio.read_vtu(write_text(tmp_path, "bin.vtu", vtu_binary(**options))))
@@ -437,8 +450,13 @@ def test_read_vtu_binary(tmp_path: Path, options: dict) -> None:
 
 @pytest.mark.parametrize("encoding", ["raw", "base64"])
 def test_read_vtu_appended(tmp_path: Path, encoding: str) -> None:
-    arrays = [("Float64", "", VTU_POINTS), ("Int64", "connectivity", VTU_CONNECTIVITY),
-              ("Int64", "offsets", VTU_OFFSETS), ("UInt8", "types", VTU_TYPES), ("Int32", "id", VTU_CELL_IDS)]
+    arrays = [
+        ("Float64", "", VTU_POINTS),
+        ("Int64", "connectivity", VTU_CONNECTIVITY),
+        ("Int64", "offsets", VTU_OFFSETS),
+        ("UInt8", "types", VTU_TYPES),
+        ("Int32", "id", VTU_CELL_IDS),
+    ]
     blob, offsets = b"", []
     for _, _, values in arrays:
         offsets.append(len(blob))
@@ -605,10 +623,30 @@ def test_base_msh_is_valid(tmp_path: Path) -> None:
         ({19: "1 2 1 99999999999999999999"}, None, 19, "does not fit in 64 bits"),
     ],
     ids=[
-        "truncated-rows", "truncated-end", "truncated-nodes", "bad-number", "undefined-tag", "three-nodes",
-        "float-tag", "nan", "no-tets", "binary", "wrong-magic", "version-1", "version-3", "second-order",
-        "node-count", "duplicate-tag", "too-few", "too-many", "stray-text", "unterminated-section",
-        "bad-block-header", "duplicate-section", "element-count", "int64-overflow",
+        "truncated-rows",
+        "truncated-end",
+        "truncated-nodes",
+        "bad-number",
+        "undefined-tag",
+        "three-nodes",
+        "float-tag",
+        "nan",
+        "no-tets",
+        "binary",
+        "wrong-magic",
+        "version-1",
+        "version-3",
+        "second-order",
+        "node-count",
+        "duplicate-tag",
+        "too-few",
+        "too-many",
+        "stray-text",
+        "unterminated-section",
+        "bad-block-header",
+        "duplicate-section",
+        "element-count",
+        "int64-overflow",
     ],
 )
 def test_malformed_msh(tmp_path: Path, changes: dict[int, str], keep: int | None, line: int, message: str) -> None:
@@ -669,19 +707,47 @@ def vtu_variant(tmp_path: Path, old: str, new: str) -> Path:
         ('type="Float32" Name="temperature"', 'type="String" Name="temperature"', 6, "unsupported type 'String'"),
         ('format="ascii">1 2 3 4 5', 'format="raw">1 2 3 4 5', 6, "unknown format 'raw'"),
         ('<Piece NumberOfPoints="5"', '<Piece NumberOfPoints="five"', 4, "integer attribute NumberOfPoints"),
-        ('Float32" NumberOfComponents="3"', 'Float32" NumberOfComponents="2"', 9, "NumberOfComponents must be 3, got 2"),
+        (
+            'Float32" NumberOfComponents="3"',
+            'Float32" NumberOfComponents="2"',
+            9,
+            "NumberOfComponents must be 3, got 2",
+        ),
         ('"Int32" Name="connectivity"', '"Float64" Name="connectivity"', 16, "must have an integer type"),
-        ("</PointData>", '<DataArray type="Int8" Name="temperature">1 2 3 4 5</DataArray></PointData>', 7,
-         "duplicate array name 'temperature' in <PointData>"),
+        (
+            "</PointData>",
+            '<DataArray type="Int8" Name="temperature">1 2 3 4 5</DataArray></PointData>',
+            7,
+            "duplicate array name 'temperature' in <PointData>",
+        ),
         ('Name="temperature" ', "", 6, "<DataArray> in <PointData> has no Name"),
         ('format="ascii">3 7 11', 'format="appended" offset="0">3 7 11', 21, "the file has no <AppendedData>"),
-        ("    </Piece>\n", '    </Piece>\n    <Piece NumberOfPoints="0" NumberOfCells="0"/>\n', 3,
-         "expected exactly one <Piece>, found 2"),
+        (
+            "    </Piece>\n",
+            '    </Piece>\n    <Piece NumberOfPoints="0" NumberOfCells="0"/>\n',
+            3,
+            "expected exactly one <Piece>, found 2",
+        ),
     ],
     ids=[
-        "mismatched-tag", "truncated", "polydata", "index-out-of-range", "nan", "bad-number", "no-tets",
-        "wrong-count", "bad-offsets", "duplicate-attribute", "string-array", "unknown-format", "bad-count",
-        "points-components", "float-connectivity", "duplicate-name", "no-name", "appended-without-data",
+        "mismatched-tag",
+        "truncated",
+        "polydata",
+        "index-out-of-range",
+        "nan",
+        "bad-number",
+        "no-tets",
+        "wrong-count",
+        "bad-offsets",
+        "duplicate-attribute",
+        "string-array",
+        "unknown-format",
+        "bad-count",
+        "points-components",
+        "float-connectivity",
+        "duplicate-name",
+        "no-name",
+        "appended-without-data",
         "two-pieces",
     ],
 )
@@ -797,9 +863,25 @@ def test_base_medit_is_valid(tmp_path: Path) -> None:
         ({3: "Corners", 4: "20"}, None, 14, "no 'Vertices' section"),
     ],
     ids=[
-        "truncated", "missing-end", "bad-number", "index-too-large", "index-zero", "inf", "zero-tets",
-        "only-triangles", "wrong-magic", "bad-version", "dimension-2", "unknown-keyword", "count-too-small",
-        "negative-count", "float-ref", "second-order", "before-dimension", "duplicate-vertices", "no-vertices",
+        "truncated",
+        "missing-end",
+        "bad-number",
+        "index-too-large",
+        "index-zero",
+        "inf",
+        "zero-tets",
+        "only-triangles",
+        "wrong-magic",
+        "bad-version",
+        "dimension-2",
+        "unknown-keyword",
+        "count-too-small",
+        "negative-count",
+        "float-ref",
+        "second-order",
+        "before-dimension",
+        "duplicate-vertices",
+        "no-vertices",
     ],
 )
 def test_malformed_medit(tmp_path: Path, changes: dict[int, str], keep: int | None, line: int, message: str) -> None:
@@ -849,8 +931,17 @@ def test_mesh_format_error_is_value_error_and_pickles() -> None:
         ({"cell_data": {"c": np.zeros((5, 2, 2))}}, r"cell_data\['c'\] must have shape \(m,\) or \(m, k\)"),
         ({"cell_data": {"c": np.array(["a"] * 5)}}, r"cell_data\['c'\] must be numeric"),
     ],
-    ids=["points-2d", "points-nan", "tets-3", "tets-float", "tets-empty", "tets-range", "point-data-rows",
-         "cell-data-3d", "cell-data-str"],
+    ids=[
+        "points-2d",
+        "points-nan",
+        "tets-3",
+        "tets-float",
+        "tets-empty",
+        "tets-range",
+        "point-data-rows",
+        "cell-data-3d",
+        "cell-data-str",
+    ],
 )
 @pytest.mark.parametrize("suffix", SUFFIXES)
 def test_writer_validation(tmp_path: Path, suffix: str, change: dict, message: str) -> None:
@@ -865,8 +956,9 @@ def test_format_specific_writer_limits(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="1, 3 or 9"):
         pio.write_msh(tmp_path / "a.msh", points, tets, {"uv": points[:, :2]})
     with pytest.raises(ValueError, match="constant within each 'gmsh:entity'"):
-        pio.write_msh(tmp_path / "a.msh", points, tets,
-                      cell_data={"gmsh:entity": np.ones(5, int), "gmsh:physical": np.arange(5)})
+        pio.write_msh(
+            tmp_path / "a.msh", points, tets, cell_data={"gmsh:entity": np.ones(5, int), "gmsh:physical": np.arange(5)}
+        )
     with pytest.raises(ValueError, match=r"'gmsh:physical'\] must be >= 0"):
         pio.write_msh(tmp_path / "a.msh", points, tets, cell_data={"gmsh:physical": -np.ones(5, int)})
     with pytest.raises(ValueError, match=r"'gmsh:entity'\] must be >= 1"):
@@ -885,8 +977,16 @@ def test_corrupted_files_only_raise_mesh_format_error(tmp_path: Path, suffix: st
     but MeshFormatError (no IndexError, KeyError, struct/zlib errors, hangs)."""
     points, tets = cube_mesh()
     good = tmp_path / f"good{suffix}"
-    pio.write_tet_mesh(good, points, tets, *(({"medit:ref": np.arange(8)}, {"medit:ref": np.arange(5)})
-                                             if suffix == ".mesh" else ({"s": points[:, 0]}, {"c": np.arange(5.0)})))
+    pio.write_tet_mesh(
+        good,
+        points,
+        tets,
+        *(
+            ({"medit:ref": np.arange(8)}, {"medit:ref": np.arange(5)})
+            if suffix == ".mesh"
+            else ({"s": points[:, 0]}, {"c": np.arange(5.0)})
+        ),
+    )
     data = good.read_bytes()
     bad = tmp_path / f"bad{suffix}"
     rng = np.random.default_rng(7)
