@@ -18,11 +18,9 @@ NeoHookeanEnergy::NeoHookeanEnergy(std::shared_ptr<const TetMesh> mesh, const Ma
   const auto& X = mesh_->rest_positions();
   const auto& T = mesh_->tets();
   shapes_.reserve(static_cast<size_t>(mesh_->num_tets()));
-  dFdx_.reserve(static_cast<size_t>(mesh_->num_tets()));
   for (Index e = 0; e < mesh_->num_tets(); ++e) {
     shapes_.emplace_back(X.row(T(e, 0)).transpose(), X.row(T(e, 1)).transpose(), X.row(T(e, 2)).transpose(),
                          X.row(T(e, 3)).transpose());
-    dFdx_.push_back(shapes_.back().dF_dx());
   }
 }
 
@@ -37,16 +35,33 @@ double NeoHookeanEnergy::element_energy(Index e, const VecX& x, Vec12* grad, Mat
   const auto& s = shapes_[static_cast<size_t>(e)];
   const Mat3 F = deformation_gradient(e, x);
   const double psi = neo_hookean_density(F, mu_, lambda_);
-  if (!std::isfinite(psi)) return psi;
-  const auto& D = dFdx_[static_cast<size_t>(e)];
+  if (!std::isfinite(psi) || (grad == nullptr && hess == nullptr)) return s.volume * psi;
   if (grad != nullptr) {
     const Mat3 P = neo_hookean_stress(F, mu_, lambda_);
-    *grad = s.volume * D.transpose() * Eigen::Map<const Eigen::Matrix<double, 9, 1>>(P.data());
+    for (int a = 0; a < 4; ++a) grad->segment<3>(3 * a) = s.volume * P * s.grad.row(a).transpose();
   }
   if (hess != nullptr) {
-    Mat9 dP = neo_hookean_stress_derivative(F, mu_, lambda_);
-    if (project_psd) dP = pliant::project_psd(dP);
-    *hess = s.volume * D.transpose() * dP * D;
+    if (project_psd) {
+      const Mat9x12 D = s.dF_dx();
+      const Mat9 dP = pliant::project_psd(neo_hookean_stress_derivative(F, mu_, lambda_));
+      *hess = s.volume * D.transpose() * dP * D;
+    } else {
+      // dP/dF = mu I + (mu - lambda ln J) G_il G_kj + lambda G_ij G_kl contracted with the shape
+      // gradients n_a gives, with u_a = G n_a, the 3 x 3 blocks
+      //   H_ab = V (mu (n_a . n_b) I + (mu - lambda ln J) u_b u_a^T + lambda u_a u_b^T)
+      const Mat3 G = F.inverse().transpose();
+      const double c = mu_ - lambda_ * std::log(F.determinant());
+      Eigen::Matrix<double, 3, 4> u;
+      for (int a = 0; a < 4; ++a) u.col(a) = G * s.grad.row(a).transpose();
+      for (int a = 0; a < 4; ++a)
+        for (int b = a; b < 4; ++b) {
+          Mat3 B = (c * s.volume) * u.col(b) * u.col(a).transpose() +
+                   (lambda_ * s.volume) * u.col(a) * u.col(b).transpose();
+          B.diagonal().array() += mu_ * s.volume * s.grad.row(a).dot(s.grad.row(b));
+          hess->block<3, 3>(3 * a, 3 * b) = B;
+          if (b != a) hess->block<3, 3>(3 * b, 3 * a) = B.transpose();
+        }
+    }
   }
   return s.volume * psi;
 }

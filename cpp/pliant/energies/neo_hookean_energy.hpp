@@ -42,7 +42,6 @@ class NeoHookeanEnergy final : public Energy {
   Material material_;
   double mu_, lambda_;
   std::vector<TetRestShape> shapes_;
-  std::vector<Mat9x12> dFdx_;
   std::vector<std::array<BlockSlot, 10>> slots_;  // the 10 blocks (p <= q in global order)
   std::vector<std::array<std::array<int, 2>, 10>> slot_nodes_;  // local (p, q) of each block
 };

@@ -5,7 +5,38 @@
 #include <cstring>
 #include <sstream>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace pliant {
+namespace {
+
+// Debian's CHOLMOD opens OpenMP regions with a fixed thread count in its supernodal kernels;
+// on a 2-core machine the oversubscribed, short regions made factorizations 5x slower (1.5 ms
+// -> 7 ms on the default bar). Our callers parallelise at a coarser level, so keep CHOLMOD's
+// regions on the calling thread for the duration of a call and restore the setting afterwards.
+class SerialOpenMpScope {
+ public:
+  SerialOpenMpScope() {
+#ifdef _OPENMP
+    saved_ = omp_get_max_active_levels();
+    omp_set_max_active_levels(0);
+#endif
+  }
+  ~SerialOpenMpScope() {
+#ifdef _OPENMP
+    omp_set_max_active_levels(saved_);
+#endif
+  }
+  SerialOpenMpScope(const SerialOpenMpScope&) = delete;
+  SerialOpenMpScope& operator=(const SerialOpenMpScope&) = delete;
+
+ private:
+  int saved_ = 0;
+};
+
+}  // namespace
 
 CholmodSolver::CholmodSolver(Mode mode) : mode_(mode) {
   cholmod_start(&common_);
@@ -16,6 +47,7 @@ CholmodSolver::CholmodSolver(Mode mode) : mode_(mode) {
                        : (mode == Mode::SIMPLICIAL) ? CHOLMOD_SIMPLICIAL
                                                     : CHOLMOD_AUTO;
   common_.final_ll = 1;  // keep LL' so solves need no diagonal scaling pass
+  common_.useGPU = 0;
 }
 
 CholmodSolver::~CholmodSolver() {
@@ -54,6 +86,7 @@ void CholmodSolver::analyze_pattern(const SparseMatrix& upper) {
   if (factor_ != nullptr) cholmod_free_factor(&factor_, &common_);
   ok_ = false;
   cholmod_sparse A = view(upper);
+  SerialOpenMpScope serial;
   factor_ = cholmod_analyze(&A, &common_);
   if (factor_ == nullptr)
     throw std::runtime_error("CHOLMOD analysis failed (status " + std::to_string(common_.status) + ")");
@@ -62,6 +95,7 @@ void CholmodSolver::analyze_pattern(const SparseMatrix& upper) {
 bool CholmodSolver::factorize(const SparseMatrix& upper) {
   if (factor_ == nullptr) throw std::logic_error("CholmodSolver::factorize before analyze_pattern");
   cholmod_sparse A = view(upper);
+  SerialOpenMpScope serial;
   const int done = cholmod_factorize(&A, factor_, &common_);
   ok_ = done != 0 && common_.status == CHOLMOD_OK && factor_->minor == factor_->n;
   return ok_;
@@ -79,6 +113,7 @@ MatX CholmodSolver::solve(ConstRef<MatX> rhs) const {
   B.x = b.data();
   B.xtype = CHOLMOD_REAL;
   B.dtype = CHOLMOD_DOUBLE;
+  SerialOpenMpScope serial;
   cholmod_dense* X = cholmod_solve(CHOLMOD_A, factor_, &B, &common_);
   if (X == nullptr) throw std::runtime_error("CHOLMOD solve failed (status " + std::to_string(common_.status) + ")");
   MatX out = Eigen::Map<MatX>(static_cast<double*>(X->x), b.rows(), b.cols());
@@ -90,7 +125,7 @@ std::string CholmodSolver::describe() const {
   std::ostringstream s;
   s << "CHOLMOD " << (factor_ != nullptr && factor_->is_super ? "supernodal" : "simplicial") << " LL'";
   if (factor_ != nullptr) s << ", ordering " << (factor_->ordering == CHOLMOD_METIS ? "METIS" : "AMD");
-  s << ", nnz(L) " << static_cast<long long>(common_.lnz);
+  s << ", nnz(L) " << static_cast<long long>(common_.lnz) << ", " << common_.fl / 1e6 << " Mflop";
   return s.str();
 }
 
