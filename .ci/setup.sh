@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 APT_PACKAGES=(build-essential cmake ninja-build pkg-config python3-venv python3-dev
   libeigen3-dev libsuitesparse-dev liburdfdom-dev coinor-libipopt-dev libassimp-dev
   libprotobuf-dev protobuf-compiler libgtest-dev
-  libopenblas0-serial)  # an optimised BLAS for CHOLMOD's supernodal factorization
+  libopenblas0-pthread)  # a fast, thread-safe BLAS for CHOLMOD's supernodal factorization
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
@@ -31,17 +31,20 @@ fi
 VPY=.venv/bin/python
 
 # Python packages: build tools (the editable build runs without isolation) and test tools
-REQS=(pip "scikit-build-core>=0.10" "nanobind>=2.0" ninja "cmake>=3.18" "numpy>=1.24" "scipy>=1.10" "pytest>=7")
+REQS=(pip "scikit-build-core>=0.10" "nanobind>=2.0" ninja "cmake>=3.18" "numpy>=1.24" "scipy>=1.10" "pytest>=7"
+  matplotlib nbclient nbformat ipykernel)
 stamp=.venv/.pliant-reqs
 want="$(printf '%s\n' "${REQS[@]}")"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "setup: installing Python packages into .venv"
-  "$VPY" -m pip install -q --upgrade "${REQS[@]}"
+  # (this machine's pip configuration may warn about unreachable extra indexes: not ours)
+  "$VPY" -m pip install -q --upgrade "${REQS[@]}" 2>&1 | grep -v "^WARNING: Location" || true
+  "$VPY" -c "import nanobind, numpy, scipy, pytest" || { echo "setup: Python packages failed to install" >&2; exit 1; }
   printf '%s' "$want" > "$stamp"
 fi
 
 # editable build: incremental, so a re-run only rebuilds what changed
 echo "setup: building pliant (editable)"
-"$VPY" -m pip install -q --no-build-isolation --no-deps -e . 2>&1 | grep -v "^\s*$" || true
+"$VPY" -m pip install -q --no-build-isolation --no-deps -e . 2>&1 | grep -v -e "^\s*$" -e "^WARNING: Location" || true
 "$VPY" -c "import pliant" || { echo "setup: the build failed; rerun with: $VPY -m pip install --no-build-isolation -ve ." >&2; exit 1; }
 echo "setup: ready (pliant $("$VPY" -c 'import pliant; print(pliant.__version__)'))"
