@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(build-essential cmake ninja-build pkg-config python3-venv python3-dev
   libeigen3-dev libsuitesparse-dev liburdfdom-dev coinor-libipopt-dev libassimp-dev
-  libprotobuf-dev protobuf-compiler libgtest-dev
+  libprotobuf-dev protobuf-compiler libgtest-dev libtinyxml-dev
   libopenblas0-pthread)  # a fast, thread-safe BLAS for CHOLMOD's supernodal factorization
 
 missing=()

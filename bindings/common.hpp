@@ -5,6 +5,7 @@
 #include <nanobind/eigen/sparse.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/map.h>
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
@@ -21,5 +22,6 @@ namespace pliant::bindings {
 
 void bind_mesh(nb::module_& m);
 void bind_fem(nb::module_& m);
+void bind_kinematics(nb::module_& m);
 
 }  // namespace pliant::bindings

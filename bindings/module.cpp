@@ -11,4 +11,6 @@ NB_MODULE(_core, m) {
   pliant::bindings::bind_mesh(mesh);
   nb::module_ fem = m.def_submodule("fem", "Materials, energy terms and the statics solver.");
   pliant::bindings::bind_fem(fem);
+  nb::module_ kin = m.def_submodule("kinematics", "URDF robot models, forward kinematics, Jacobians, collision spheres.");
+  pliant::bindings::bind_kinematics(kin);
 }

@@ -19,7 +19,7 @@ target_include_directories(pliant_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
 target_link_libraries(pliant_core
   PUBLIC Eigen3::Eigen
-  PRIVATE pliant_warnings assimp::assimp)
+  PRIVATE pliant_warnings assimp::assimp pliant::urdfdom pliant::tinyxml PkgConfig::IPOPT)
 if(PLIANT_WITH_CHOLMOD)
   target_link_libraries(pliant_core PRIVATE pliant::cholmod)
   # only to keep CHOLMOD's own OpenMP regions serial (see linalg/cholmod_solver.cpp)

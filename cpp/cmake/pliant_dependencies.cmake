@@ -44,6 +44,21 @@ if(NOT TARGET pliant::urdfdom)
     INTERFACE_LINK_LIBRARIES "${urdfdom_LIBRARIES}")
 endif()
 
+# TinyXML: urdfdom's own XML parser; we use it for line numbers in URDF error messages
+find_path(TINYXML_INCLUDE_DIR tinyxml.h)
+find_library(TINYXML_LIBRARY tinyxml)
+set(_tinyxml_ok FALSE)
+if(TINYXML_INCLUDE_DIR AND TINYXML_LIBRARY)
+  set(_tinyxml_ok TRUE)
+endif()
+pliant_require(_tinyxml_ok "TinyXML" libtinyxml-dev)
+if(NOT TARGET pliant::tinyxml)
+  add_library(pliant::tinyxml INTERFACE IMPORTED)
+  set_target_properties(pliant::tinyxml PROPERTIES
+    INTERFACE_INCLUDE_DIRECTORIES "${TINYXML_INCLUDE_DIR}"
+    INTERFACE_LINK_LIBRARIES "${TINYXML_LIBRARY}")
+endif()
+
 # assimp (surface meshes for display and collision-sphere fitting)
 find_package(assimp CONFIG QUIET)
 pliant_require(assimp_FOUND "assimp" libassimp-dev)

@@ -37,7 +37,7 @@ COLUMNS = [
 
 
 def add_arguments(p) -> None:
-    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics"],
+    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics"],
                    help="which benchmarks to run (default: all)")
     p.add_argument("--csv", metavar="PATH", help="also write the table as CSV")
     p.add_argument("--quick", action="store_true", help="skip the largest case (for smoke tests)")
@@ -115,28 +115,137 @@ def run_statics(sizes, repeats: int) -> list[dict]:
     return rows
 
 
-def print_table(rows: list[dict]) -> None:
-    heads = [h for _, h, _ in COLUMNS]
-    cells = [[fmt.format(r[k]) for k, _, fmt in COLUMNS] for r in rows]
+KINEMATICS_COLUMNS = [
+    ("case", "case", "{}"),
+    ("implementation", "implementation", "{}"),
+    ("fk_us", "FK us", "{:.2f}"),
+    ("fk_frames_us", "FK + 2 frame J us", "{:.2f}"),
+    ("points_jacobian_us", "100-point J us", "{:.2f}"),
+    ("ratio_vs_pinocchio", "time / Pinocchio", "{}"),
+    ("fk_max_difference", "FK max |diff|", "{}"),
+]
+
+
+def run_kinematics(repeats: int) -> list[dict]:
+    """FK of all links + the Jacobians of both grasp frames + a 100-point Jacobian on YuMi, timed
+    in C++ (median microseconds); with Pinocchio installed, the same URDF in Pinocchio side by side
+    (timed through its Python bindings, like ours in the "python" row)."""
+    from . import robots
+    from ._core import kinematics as kin
+
+    yumi = robots.yumi()
+    q = yumi.configurations["reference"]
+    links = [yumi.link_index(n) for n in yumi.GRASP_LINKS.values()]
+    pts = np.random.default_rng(0).uniform(-0.01, 0.01, size=(100, 3))
+    n = max(2000, repeats * 2000)
+    cpp = kin.benchmark_kinematics(yumi.model, q, links, links[0], pts, n)
+    rows = [{"case": "yumi 14 dof", "implementation": "pliant (C++ loop)", **cpp, "ratio_vs_pinocchio": "",
+             "fk_max_difference": ""}]
+
+    data = kin.RobotData(yumi.model)
+    eye = np.eye(4)
+
+    def ours():
+        kin.forward_kinematics(yumi.model, data, q)
+        for link in links:
+            kin.frame_jacobian(yumi.model, data, link, eye)
+
+    t_ours = _median_call_us(ours, n // 4)
+    rows.append({"case": "yumi 14 dof", "implementation": "pliant (Python calls)", "fk_us": float("nan"),
+                 "fk_frames_us": t_ours, "points_jacobian_us": float("nan"), "ratio_vs_pinocchio": "",
+                 "fk_max_difference": ""})
+    try:
+        import pinocchio as pin
+    except ImportError:
+        rows[-1]["ratio_vs_pinocchio"] = "pinocchio not installed (pip install pin)"
+        return rows
+    model = pin.buildModelFromUrdf(yumi.source)
+    pdata = model.createData()
+    names = [model.names[i] for i in range(1, model.njoints)]
+    if names != yumi.joint_names:
+        raise RuntimeError(f"Pinocchio orders the joints differently: {names}")
+    frames = [model.getFrameId(n) for n in yumi.GRASP_LINKS.values()]
+
+    def theirs():
+        pin.computeJointJacobians(model, pdata, q)
+        pin.updateFramePlacements(model, pdata)
+        for f in frames:
+            pin.getFrameJacobian(model, pdata, f, pin.LOCAL_WORLD_ALIGNED)
+
+    t_pin = _median_call_us(theirs, n // 4)
+    pin.forwardKinematics(model, pdata, q)
+    pin.updateFramePlacements(model, pdata)
+    ours_T = yumi.forward_kinematics(q)
+    diff = max(np.abs(pdata.oMf[model.getFrameId(name)].homogeneous - ours_T[i]).max()
+               for i, name in enumerate(yumi.link_names))
+    rows[-1]["ratio_vs_pinocchio"] = f"{t_ours / t_pin:.2f}"
+    rows.append({"case": "yumi 14 dof", "implementation": f"pinocchio {pin.__version__} (Python calls)",
+                 "fk_us": float("nan"), "fk_frames_us": t_pin, "points_jacobian_us": float("nan"),
+                 "ratio_vs_pinocchio": "1.00", "fk_max_difference": f"{diff:.1e}"})
+    return rows
+
+
+def _median_call_us(fn, n: int) -> float:
+    for _ in range(100):
+        fn()
+    times = []
+    for _ in range(9):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        times.append((time.perf_counter() - t0) / n * 1e6)
+    return statistics.median(times)
+
+
+def print_table(rows: list[dict], columns=COLUMNS) -> None:
+    heads = [h for _, h, _ in columns]
+    cells = [[_fmt(fmt, r.get(k, "")) for k, _, fmt in columns] for r in rows]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
     print("  ".join(h.rjust(w) for h, w in zip(heads, widths)))
     for c in cells:
         print("  ".join(v.rjust(w) for v, w in zip(c, widths)))
 
 
+def _fmt(fmt: str, value) -> str:
+    if isinstance(value, float) and np.isnan(value):
+        return "-"
+    try:
+        return fmt.format(value)
+    except (ValueError, TypeError):
+        return str(value)
+
+
+def write_csv(path, rows: list[dict], columns) -> None:
+    with open(path, "a" if path in _written else "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["suite"] + [k for k, _, _ in columns], extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    _written.add(path)
+
+
+_written: set = set()
+
+
 def main(args) -> int:
     if getattr(args, "case", None) is not None:
         print(json.dumps(_statics_case(args.case, args.repeats)))
         return 0
-    sizes = STATICS_SIZES[:-1] if args.quick else STATICS_SIZES
-    print(f"pliant bench statics ({'quick' if args.quick else 'full'}; median of {args.repeats})", flush=True)
-    rows = run_statics(sizes, args.repeats)
-    print_table(rows)
+    suites = ["statics", "kinematics"] if args.suite == "all" else [args.suite]
+    for suite in suites:
+        if suite == "statics":
+            sizes = STATICS_SIZES[:-1] if args.quick else STATICS_SIZES
+            print(f"pliant bench statics ({'quick' if args.quick else 'full'}; median of {args.repeats})", flush=True)
+            rows, columns = run_statics(sizes, args.repeats), COLUMNS
+        else:
+            print("pliant bench kinematics (median microseconds per call)", flush=True)
+            rows, columns = run_kinematics(1 if args.quick else 5), KINEMATICS_COLUMNS
+        for r in rows:
+            r["suite"] = suite
+        print_table(rows, columns)
+        print()
+        if args.csv:
+            write_csv(args.csv, rows, columns)
     if args.csv:
-        with open(args.csv, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=[k for k, _, _ in COLUMNS])
-            w.writeheader()
-            w.writerows(rows)
         print(f"wrote {args.csv}")
     return 0
 

@@ -18,10 +18,14 @@ add_executable(pliant_tests
   linalg/test_block_assembler.cpp
   linalg/test_linear_solver.cpp
   solvers/test_statics_solver.cpp
-  solvers/test_statics_physics.cpp)
+  solvers/test_statics_physics.cpp
+  kinematics/test_urdf_loader.cpp
+  kinematics/test_kinematics.cpp
+  kinematics/test_collision_model.cpp)
 target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)
-target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}")
+target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}"
+                                               PLIANT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 include(GoogleTest)
 gtest_discover_tests(pliant_tests DISCOVERY_MODE PRE_TEST)

@@ -59,7 +59,7 @@ def test_bench_quick_runs_and_writes_csv(tmp_path):
     r = run("bench", "statics", "--quick", "--repeats", "1", "--csv", str(csv))
     assert r.returncode == 0, r.stderr
     lines = csv.read_text().strip().splitlines()
-    assert lines[0].startswith("case,tets,dofs,cold_ms")
+    assert lines[0].startswith("suite,case,tets,dofs,cold_ms")
     assert len(lines) == 3  # header + the two quick cases
 
 

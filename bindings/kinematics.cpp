@@ -1,0 +1,202 @@
+#include "common.hpp"
+
+#include <pliant/kinematics/collision_model.hpp>
+#include <pliant/kinematics/kinematics.hpp>
+#include <pliant/kinematics/urdf_loader.hpp>
+#include <pliant/common/timer.hpp>
+
+#include <algorithm>
+#include <map>
+
+namespace pliant::bindings {
+namespace {
+
+using Mat4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
+
+Mat4 to_matrix(const Eigen::Isometry3d& T) { return T.matrix(); }
+
+Eigen::Isometry3d from_matrix(ConstRef<Eigen::Matrix4d> M) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = M.topLeftCorner<3, 3>();
+  T.translation() = M.topRightCorner<3, 1>();
+  return T;
+}
+
+// (n_links, 4, 4) poses as a flat (n_links * 4, 4) row-major array; the Python layer reshapes.
+Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor> stacked_poses(const RobotData& d) {
+  Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor> out(4 * static_cast<Index>(d.link_poses.size()), 4);
+  for (size_t i = 0; i < d.link_poses.size(); ++i) out.middleRows<4>(4 * static_cast<Index>(i)) = d.link_poses[i].matrix();
+  return out;
+}
+
+}  // namespace
+
+void bind_kinematics(nb::module_& m) {
+  nb::enum_<JointType>(m, "JointType")
+      .value("FIXED", JointType::FIXED)
+      .value("REVOLUTE", JointType::REVOLUTE)
+      .value("CONTINUOUS", JointType::CONTINUOUS)
+      .value("PRISMATIC", JointType::PRISMATIC);
+
+  nb::class_<VisualShape> vs(m, "VisualShape", "A display shape of a link (link frame, metres).");
+  nb::enum_<VisualShape::Kind>(vs, "Kind")
+      .value("BOX", VisualShape::Kind::BOX)
+      .value("CYLINDER", VisualShape::Kind::CYLINDER)
+      .value("SPHERE", VisualShape::Kind::SPHERE)
+      .value("MESH", VisualShape::Kind::MESH);
+  vs.def_ro("kind", &VisualShape::kind)
+      .def_prop_ro("origin", [](const VisualShape& s) { return to_matrix(s.origin); }, "(4, 4) shape frame in the link frame")
+      .def_ro("size", &VisualShape::size, "box: edge lengths; cylinder: (r, r, length); sphere: (r, r, r)")
+      .def_ro("mesh_path", &VisualShape::mesh_path)
+      .def_ro("mesh_scale", &VisualShape::mesh_scale)
+      .def_ro("rgba", &VisualShape::rgba);
+
+  nb::class_<Link>(m, "Link")
+      .def_ro("name", &Link::name)
+      .def_ro("parent_joint", &Link::parent_joint)
+      .def_ro("visuals", &Link::visuals);
+
+  nb::class_<Joint>(m, "Joint")
+      .def_ro("name", &Joint::name)
+      .def_ro("type", &Joint::type)
+      .def_ro("parent_link", &Joint::parent_link)
+      .def_ro("child_link", &Joint::child_link)
+      .def_prop_ro("origin", [](const Joint& j) { return to_matrix(j.origin); }, "(4, 4) joint frame in the parent link frame")
+      .def_ro("axis", &Joint::axis)
+      .def_ro("q_index", &Joint::q_index)
+      .def_ro("is_mimic", &Joint::is_mimic)
+      .def_ro("multiplier", &Joint::multiplier)
+      .def_ro("offset", &Joint::offset)
+      .def_ro("lower", &Joint::lower)
+      .def_ro("upper", &Joint::upper)
+      .def_ro("velocity_limit", &Joint::velocity_limit)
+      .def_ro("effort_limit", &Joint::effort_limit);
+
+  nb::class_<RobotModel>(m, "RobotModel", "Immutable kinematic tree parsed from URDF.")
+      .def_prop_ro("name", &RobotModel::name)
+      .def_prop_ro("nq", &RobotModel::nq)
+      .def_prop_ro("num_links", &RobotModel::num_links)
+      .def_prop_ro("links", &RobotModel::links)
+      .def_prop_ro("joints", &RobotModel::joints)
+      .def("link_names", &RobotModel::link_names)
+      .def("coordinate_names", &RobotModel::coordinate_names)
+      .def("link_index", &RobotModel::link_index, "name"_a)
+      .def("joint_index", &RobotModel::joint_index, "name"_a)
+      .def("coordinate_index", &RobotModel::coordinate_index, "name"_a)
+      .def("lower_limits", &RobotModel::lower_limits)
+      .def("upper_limits", &RobotModel::upper_limits)
+      .def("velocity_limits", &RobotModel::velocity_limits);
+
+  m.def("load_urdf_file", &load_urdf_file, "path"_a,
+        "Parse a URDF file. Raises ValueError naming the line or joint for malformed input.");
+  m.def("load_urdf_string", &load_urdf_string, "xml"_a, "source"_a = "<string>",
+        "Parse URDF text. Raises ValueError naming the line or joint for malformed input.");
+
+  nb::class_<RobotData>(m, "RobotData", "Forward-kinematics workspace of one model (one per thread).")
+      .def(nb::init<const RobotModel&>(), "model"_a)
+      .def_ro("q", &RobotData::q)
+      .def_ro("valid", &RobotData::valid)
+      .def("link_poses", &stacked_poses, "(n_links * 4, 4) stacked world poses of the last FK");
+
+  m.def("forward_kinematics", &forward_kinematics, "model"_a, "data"_a, "q"_a,
+        "World poses of all links at q into data.");
+  m.def(
+      "point_jacobian",
+      [](const RobotModel& model, const RobotData& data, int link, const Vec3& p) {
+        Mat3X J(3, model.nq());
+        point_jacobian(model, data, link, p, J);
+        return J;
+      },
+      "model"_a, "data"_a, "link"_a, "point"_a,
+      "3 x nq world-frame Jacobian of a point fixed in a link (link frame coordinates, m).");
+  m.def(
+      "points_jacobian",
+      [](const RobotModel& model, const RobotData& data, int link, ConstRef<MatX3> pts) {
+        MatX J(3 * pts.rows(), model.nq());
+        points_jacobian(model, data, link, pts, J);
+        return J;
+      },
+      "model"_a, "data"_a, "link"_a, "points"_a, "3k x nq Jacobian of k points fixed in a link.");
+  m.def(
+      "frame_jacobian",
+      [](const RobotModel& model, const RobotData& data, int link, ConstRef<Eigen::Matrix4d> offset) {
+        Mat6X J(6, model.nq());
+        frame_jacobian(model, data, link, from_matrix(offset), J);
+        return J;
+      },
+      "model"_a, "data"_a, "link"_a, "offset"_a,
+      "6 x nq Jacobian [linear velocity of the frame origin; angular velocity], both in world axes.");
+
+  // Timing loop in C++ for `pliant bench kinematics` (Python call overhead would dominate).
+  m.def(
+      "benchmark_kinematics",
+      [](const RobotModel& model, ConstRef<VecX> q, std::vector<int> frame_links, int point_link,
+         ConstRef<MatX3> points, int repeats) {
+        RobotData data(model);
+        Mat6X J6(6, model.nq());
+        MatX Jp(3 * points.rows(), model.nq());
+        std::vector<double> fk, frames, pts;
+        for (int r = 0; r < repeats; ++r) {
+          Timer t0;
+          forward_kinematics(model, data, q);
+          const double a = t0.seconds();
+          for (int link : frame_links) frame_jacobian(model, data, link, Eigen::Isometry3d::Identity(), J6);
+          const double b = t0.seconds();
+          points_jacobian(model, data, point_link, points, Jp);
+          const double c = t0.seconds();
+          fk.push_back(a);
+          frames.push_back(b);
+          pts.push_back(c - b);
+        }
+        auto median_us = [](std::vector<double> v) {
+          std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+          return v[v.size() / 2] * 1e6;
+        };
+        std::map<std::string, double> out;
+        out["fk_us"] = median_us(fk);
+        out["fk_frames_us"] = median_us(frames);
+        out["points_jacobian_us"] = median_us(pts);
+        return out;
+      },
+      "model"_a, "q"_a, "frame_links"_a, "point_link"_a, "points"_a, "repeats"_a = 20000,
+      "Median microseconds of FK, FK + frame Jacobians of frame_links, and a points Jacobian.");
+
+  nb::class_<CollisionSphere>(m, "CollisionSphere")
+      .def_ro("link", &CollisionSphere::link)
+      .def_ro("center", &CollisionSphere::center)
+      .def_ro("radius", &CollisionSphere::radius);
+
+  nb::class_<CollisionModel>(m, "CollisionModel", "Spheres fixed to links and the pairs checked for self-collision.")
+      .def_static("from_file", &CollisionModel::from_file, "model"_a, "path"_a)
+      .def_static("from_string", &CollisionModel::from_string, "model"_a, "text"_a, "source"_a = "<string>")
+      .def_prop_ro("num_spheres", &CollisionModel::num_spheres)
+      .def_prop_ro("num_pairs", &CollisionModel::num_pairs)
+      .def_prop_ro("spheres", &CollisionModel::spheres)
+      .def_prop_ro("pairs", &CollisionModel::pairs)
+      .def(
+          "centers",
+          [](const CollisionModel& c, const RobotData& d) {
+            MatX3 out(c.num_spheres(), 3);
+            c.centers(d, out);
+            return out;
+          },
+          "data"_a)
+      .def(
+          "distances",
+          [](const CollisionModel& c, const RobotData& d) {
+            VecX out(c.num_pairs());
+            c.distances(d, out);
+            return out;
+          },
+          "data"_a, "Signed distances |s_i - s_j| - (r_i + r_j) of all pairs (m).")
+      .def(
+          "distance_jacobian",
+          [](const CollisionModel& c, const RobotModel& model, const RobotData& d) {
+            MatX out(c.num_pairs(), model.nq());
+            c.distance_jacobian(model, d, out);
+            return out;
+          },
+          "model"_a, "data"_a, "(#pairs, nq) Jacobian of the signed distances.");
+}
+
+}  // namespace pliant::bindings

@@ -1,0 +1,13 @@
+target_sources(pliant_core PRIVATE
+  grip_coupling.hpp grip_coupling.cpp
+  shape_scene.hpp shape_scene.cpp
+  barrier.hpp
+  objective.hpp objective.cpp
+  node_targets.hpp node_targets.cpp
+  centerline_target.hpp centerline_target.cpp
+  joint_limit_barrier.hpp joint_limit_barrier.cpp
+  collision_barrier.hpp collision_barrier.cpp
+  smoothness.hpp smoothness.cpp
+  reduced_problem.hpp reduced_problem.cpp
+  optimizer.hpp optimizer.cpp
+  ipopt_optimizer.hpp ipopt_optimizer.cpp)

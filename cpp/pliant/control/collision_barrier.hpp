@@ -1,0 +1,39 @@
+#pragma once
+/// @file
+/// Self-collision as soft barriers on the sphere-pair distances: O = sum_p b(d_p(theta)).
+
+#include <pliant/control/barrier.hpp>
+#include <pliant/control/objective.hpp>
+#include <pliant/kinematics/collision_model.hpp>
+
+#include <memory>
+
+namespace pliant {
+
+class CollisionBarrier final : public ObjectiveTerm {
+ public:
+  /// Default barrier: active below 1 cm of clearance. Holds its own FK workspace: one term per thread.
+  CollisionBarrier(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const CollisionModel> collision,
+                   const Barrier& barrier = default_barrier());
+  static Barrier default_barrier() { return Barrier{1e4, 0.01, 0.005}; }
+
+  std::string name() const override { return "collision_barrier"; }
+  bool depends_on_x() const override { return false; }
+  double value(const VecX& x, const VecX& theta) const override;
+  void add_gradient(const VecX& x, const VecX& theta, VecX& gx, VecX& gtheta) const override;
+  void add_theta_hessian(const VecX& theta, MatX& H) const override;
+  /// Signed distances of all pairs at theta (m).
+  VecX distances(const VecX& theta) const;
+  const CollisionModel& collision() const { return *collision_; }
+  const Barrier& barrier() const { return barrier_; }
+
+ private:
+  // gradient of d_p for the pairs within the activation distance
+  void active_gradients(const VecX& theta, std::vector<int>& pairs, std::vector<double>& d, MatX& grads) const;
+  std::shared_ptr<const RobotModel> robot_;
+  std::shared_ptr<const CollisionModel> collision_;
+  Barrier barrier_;
+  mutable RobotData data_;
+};
+
+}  // namespace pliant

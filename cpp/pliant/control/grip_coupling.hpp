@@ -1,0 +1,69 @@
+#pragma once
+/// @file
+/// The grip energy E_grip = K/2 sum_e sum_{i in G_e} |x_i - T_e(theta) l_i|^2: springs tying the
+/// gripped nodes to points fixed in the grippers, placed by forward kinematics.
+
+#include <pliant/energies/anchor_springs.hpp>
+#include <pliant/kinematics/kinematics.hpp>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace pliant {
+
+/// One gripper holding a set of nodes.
+struct Grip {
+  std::string name;
+  int link = -1;     ///< the gripper frame link
+  VecXi nodes;       ///< gripped node indices
+  MatX3 local;       ///< l_i: the nodes' rest positions in the gripper frame at theta0 (m)
+};
+
+/// Couples a robot to the mesh nodes its grippers hold. The springs are one AnchorSprings term
+/// of the statics problem whose targets follow T_e(theta) l_i; their Hessian K I does not
+/// depend on theta, so a factorization stays valid when only theta changes.
+class GripCoupling {
+ public:
+  /// @param[in] robot the robot model. @param[in] num_nodes #V of the mesh.
+  /// @param[in] stiffness K (N/m), > 0.
+  GripCoupling(std::shared_ptr<const RobotModel> robot, Index num_nodes, double stiffness);
+
+  /// Record a grip: nodes with their rest positions (k x 3, world, m) held by `link` at the
+  /// reference configuration theta0. Must be called before springs() is first used.
+  /// @throws std::invalid_argument / std::out_of_range for bad indices, sizes, a node gripped twice.
+  void add_grip(const std::string& name, int link, ConstRef<VecXi> nodes, ConstRef<MatX3> rest_positions,
+                ConstRef<VecX> theta0);
+
+  /// The spring term to add to the statics problem (created on first call; grips are then frozen).
+  std::shared_ptr<AnchorSprings> springs();
+  /// Place the springs' targets at T_e(theta) l_i. @throws std::invalid_argument for a bad theta.
+  void set_theta(ConstRef<VecX> theta);
+  const VecX& theta() const { return theta_; }
+
+  /// dF/dtheta (3n x nq): rows of gripped node i are K J_i(theta), J_i the point Jacobian of l_i.
+  /// @pre set_theta.
+  MatX force_theta_jacobian() const;
+  /// The current spring targets T_e(theta) l_i of all gripped nodes (k x 3), in springs() order.
+  const MatX3& targets() const { return targets_; }
+  /// All gripped nodes in springs() order.
+  const VecXi& nodes() const { return all_nodes_; }
+  const std::vector<Grip>& grips() const { return grips_; }
+  double stiffness() const { return stiffness_; }
+  const RobotModel& robot() const { return *robot_; }
+  const RobotData& robot_data() const { return data_; }
+
+ private:
+  std::shared_ptr<const RobotModel> robot_;
+  Index num_nodes_;
+  double stiffness_;
+  std::vector<Grip> grips_;
+  std::shared_ptr<AnchorSprings> springs_;
+  RobotData data_;
+  VecX theta_;
+  VecXi all_nodes_;
+  MatX3 targets_;
+  std::vector<char> gripped_;
+};
+
+}  // namespace pliant

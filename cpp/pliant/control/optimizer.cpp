@@ -1,0 +1,313 @@
+#include "optimizer.hpp"
+
+#include <pliant/common/errors.hpp>
+#include <pliant/common/timer.hpp>
+#include <pliant/control/ipopt_optimizer.hpp>
+
+#include <Eigen/Cholesky>
+#include <cmath>
+#include <sstream>
+
+namespace pliant {
+
+const char* to_string(OptimizerMethod m) {
+  switch (m) {
+    case OptimizerMethod::BFGS: return "bfgs";
+    case OptimizerMethod::LBFGS: return "lbfgs";
+    case OptimizerMethod::GAUSS_NEWTON: return "gauss_newton";
+    case OptimizerMethod::IPOPT: return "ipopt";
+  }
+  return "unknown";
+}
+
+OptimizerMethod optimizer_method_from_string(const std::string& name) {
+  if (name == "bfgs") return OptimizerMethod::BFGS;
+  if (name == "lbfgs" || name == "l-bfgs") return OptimizerMethod::LBFGS;
+  if (name == "gauss_newton" || name == "lm" || name == "levenberg_marquardt") return OptimizerMethod::GAUSS_NEWTON;
+  if (name == "ipopt") return OptimizerMethod::IPOPT;
+  throw_invalid("unknown optimizer '", name, "' (bfgs, lbfgs, gauss_newton, ipopt)");
+}
+
+const char* to_string(OptimizerStatus s) {
+  switch (s) {
+    case OptimizerStatus::CONVERGED: return "CONVERGED";
+    case OptimizerStatus::MAX_ITERATIONS: return "MAX_ITERATIONS";
+    case OptimizerStatus::TIME_LIMIT: return "TIME_LIMIT";
+    case OptimizerStatus::LINE_SEARCH_FAILED: return "LINE_SEARCH_FAILED";
+    case OptimizerStatus::STATICS_FAILED: return "STATICS_FAILED";
+    case OptimizerStatus::FAILED: return "FAILED";
+  }
+  return "UNKNOWN";
+}
+
+bool OptimizerOptions::is_valid(std::string* why) const {
+  auto fail = [&](const char* m) {
+    if (why != nullptr) *why = m;
+    return false;
+  };
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(gradient_tolerance >= 0) || !(relative_tolerance >= 0) || !(error_tolerance >= 0))
+    return fail("tolerances must be non-negative");
+  if (!(time_limit > 0)) return fail("time_limit must be positive");
+  if (!(max_step > 0) || !std::isfinite(max_step)) return fail("max_step must be positive and finite");
+  if (lbfgs_memory < 1) return fail("lbfgs_memory must be >= 1");
+  if (max_line_search_steps < 1) return fail("max_line_search_steps must be >= 1");
+  if (!(armijo > 0 && armijo < 0.5)) return fail("armijo must lie in (0, 0.5)");
+  if (!(initial_damping > 0)) return fail("initial_damping must be positive");
+  return true;
+}
+
+std::string OptimizationResult::brief_report() const {
+  std::ostringstream s;
+  s << to_string(status) << ": " << iterations << " iterations, " << statics_solves << " statics solves, mean error "
+    << mean_error_mm() << " mm, objective " << objective << ", " << wall_time * 1e3 << " ms";
+  if (!message.empty()) s << "; " << message;
+  return s.str();
+}
+
+bool ThetaOptimizer::start(ReducedProblem& problem, ConstRef<VecX> theta) {
+  const VecX t = problem.clamp(theta);
+  if (!problem.evaluate(t, &f_, &g_)) return false;
+  theta_ = t;
+  reset_memory();
+  return true;
+}
+
+bool ThetaOptimizer::refresh(ReducedProblem& problem) {
+  // the scene may have moved (another user of it): evaluate at our point explicitly
+  return problem.evaluate(theta_, &f_, &g_);
+}
+
+bool ThetaOptimizer::converged(double f_before) const {
+  if (g_.size() > 0 && g_.cwiseAbs().maxCoeff() <= options_.gradient_tolerance) return true;
+  return std::abs(f_before - f_) <= options_.relative_tolerance * std::max(std::abs(f_before), 1e-300);
+}
+
+OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX& p_in) {
+  VecX p = p_in;
+  const double longest = p.cwiseAbs().maxCoeff();
+  if (!(longest > 0) || !std::isfinite(longest)) return OptimizerStatus::LINE_SEARCH_FAILED;
+  if (longest > options_.max_step) p *= options_.max_step / longest;
+  double alpha = 1.0;
+  VecX g;
+  double f = 0.0;
+  for (int ls = 0; ls < options_.max_line_search_steps; ++ls, alpha *= 0.5) {
+    const VecX trial = problem.clamp(theta_ + alpha * p);
+    const VecX step = trial - theta_;
+    const double slope = g_.dot(step);
+    if (step.cwiseAbs().maxCoeff() == 0.0) break;
+    if (slope >= 0) continue;  // projection turned the step uphill: shorten it
+    if (!problem.evaluate(trial, &f, &g)) continue;  // statics failed there: shorter step
+    if (f <= f_ + options_.armijo * slope) {
+      theta_ = trial;
+      f_ = f;
+      g_ = g;
+      return OptimizerStatus::MAX_ITERATIONS;
+    }
+  }
+  // leave the scene at our point again
+  problem.evaluate(theta_, nullptr, nullptr);
+  return OptimizerStatus::LINE_SEARCH_FAILED;
+}
+
+namespace {
+
+class Bfgs final : public ThetaOptimizer {
+ public:
+  explicit Bfgs(const OptimizerOptions& o) : ThetaOptimizer(o) {}
+  OptimizerMethod method() const override { return OptimizerMethod::BFGS; }
+  void reset_memory() override { Hinv_.resize(0, 0); }
+  OptimizerStatus step(ReducedProblem& problem) override {
+    const Index n = theta_.size();
+    if (Hinv_.size() == 0) {
+      // first step: steepest descent scaled so the largest joint moves by max_step / 4
+      const double gmax = g_.cwiseAbs().maxCoeff();
+      Hinv_ = MatX::Identity(n, n) * (gmax > 0 ? 0.25 * options_.max_step / gmax : 1.0);
+      first_ = true;
+    }
+    const VecX theta_old = theta_, g_old = g_;
+    const double f_old = f_;
+    const OptimizerStatus ls = line_search(problem, -Hinv_ * g_);
+    if (ls != OptimizerStatus::MAX_ITERATIONS) {
+      if (!first_) {  // retry once along the gradient with fresh memory
+        reset_memory();
+        return step(problem);
+      }
+      return ls;
+    }
+    const VecX s = theta_ - theta_old, y = g_ - g_old;
+    const double sy = s.dot(y);
+    if (sy > 1e-12 * s.norm() * y.norm()) {
+      if (first_) Hinv_ = MatX::Identity(n, n) * (sy / y.squaredNorm());  // Shanno's scaling
+      const double rho = 1.0 / sy;
+      const MatX V = MatX::Identity(n, n) - rho * y * s.transpose();
+      Hinv_ = V.transpose() * Hinv_ * V + rho * s * s.transpose();
+      first_ = false;
+    }
+    return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
+  }
+
+ private:
+  MatX Hinv_;
+  bool first_ = true;
+};
+
+class Lbfgs final : public ThetaOptimizer {
+ public:
+  explicit Lbfgs(const OptimizerOptions& o) : ThetaOptimizer(o) {}
+  OptimizerMethod method() const override { return OptimizerMethod::LBFGS; }
+  void reset_memory() override {
+    s_.clear();
+    y_.clear();
+  }
+  OptimizerStatus step(ReducedProblem& problem) override {
+    VecX p;
+    if (s_.empty()) {
+      const double gmax = g_.cwiseAbs().maxCoeff();
+      p = -g_ * (gmax > 0 ? 0.25 * options_.max_step / gmax : 1.0);
+    } else {
+      // two-loop recursion
+      VecX q = g_;
+      std::vector<double> a(s_.size());
+      for (int i = static_cast<int>(s_.size()) - 1; i >= 0; --i) {
+        a[static_cast<size_t>(i)] = s_[static_cast<size_t>(i)].dot(q) / s_[static_cast<size_t>(i)].dot(y_[static_cast<size_t>(i)]);
+        q -= a[static_cast<size_t>(i)] * y_[static_cast<size_t>(i)];
+      }
+      q *= s_.back().dot(y_.back()) / y_.back().squaredNorm();
+      for (size_t i = 0; i < s_.size(); ++i) {
+        const double b = y_[i].dot(q) / s_[i].dot(y_[i]);
+        q += (a[i] - b) * s_[i];
+      }
+      p = -q;
+    }
+    const VecX theta_old = theta_, g_old = g_;
+    const double f_old = f_;
+    const OptimizerStatus ls = line_search(problem, p);
+    if (ls != OptimizerStatus::MAX_ITERATIONS) {
+      if (!s_.empty()) {
+        reset_memory();
+        return step(problem);
+      }
+      return ls;
+    }
+    const VecX s = theta_ - theta_old, y = g_ - g_old;
+    if (s.dot(y) > 1e-12 * s.norm() * y.norm()) {
+      s_.push_back(s);
+      y_.push_back(y);
+      if (static_cast<int>(s_.size()) > options_.lbfgs_memory) {
+        s_.pop_front();
+        y_.pop_front();
+      }
+    }
+    return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
+  }
+
+ private:
+  std::deque<VecX> s_, y_;
+};
+
+// Levenberg-Marquardt on the least-squares terms (J from the sensitivity dx/dtheta), with the
+// theta-only terms (barriers, smoothness) entering through their PSD Hessian approximations.
+class LevenbergMarquardt final : public ThetaOptimizer {
+ public:
+  explicit LevenbergMarquardt(const OptimizerOptions& o) : ThetaOptimizer(o) {}
+  OptimizerMethod method() const override { return OptimizerMethod::GAUSS_NEWTON; }
+  void reset_memory() override { mu_ = -1.0; }
+  OptimizerStatus step(ReducedProblem& problem) override {
+    const MatX J = problem.residual_jacobian();
+    MatX H = J.transpose() * J + problem.theta_hessian();
+    const Index n = theta_.size();
+    if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().mean(), 1e-12);
+    const double f_old = f_;
+    const VecX theta_old = theta_;
+    for (int attempt = 0; attempt < options_.max_line_search_steps; ++attempt) {
+      MatX A = H;
+      A.diagonal().array() += mu_;
+      VecX p = -A.ldlt().solve(g_);
+      const double longest = p.cwiseAbs().maxCoeff();
+      if (!std::isfinite(longest)) {
+        mu_ *= 10;
+        continue;
+      }
+      if (longest > options_.max_step) p *= options_.max_step / longest;
+      const VecX trial = problem.clamp(theta_ + p);
+      const VecX step = trial - theta_;
+      if (step.cwiseAbs().maxCoeff() == 0.0) break;
+      double f;
+      VecX g;
+      // predicted decrease of the local quadratic model
+      const double predicted = -(g_.dot(step) + 0.5 * step.dot(H * step));
+      if (problem.evaluate(trial, &f, &g) && f < f_) {
+        const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
+        theta_ = trial;
+        f_ = f;
+        g_ = g;
+        mu_ *= rho > 0.75 ? 0.3 : (rho < 0.25 ? 2.0 : 1.0);
+        mu_ = std::max(mu_, 1e-15 * std::max(H.diagonal().mean(), 1e-12));
+        (void)n;
+        return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
+      }
+      mu_ *= 10.0;
+    }
+    problem.evaluate(theta_old, nullptr, nullptr);
+    return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::LINE_SEARCH_FAILED;
+  }
+
+ private:
+  double mu_ = -1.0;
+};
+
+}  // namespace
+
+std::unique_ptr<ThetaOptimizer> make_theta_optimizer(const OptimizerOptions& options) {
+  std::string why;
+  if (!options.is_valid(&why)) throw_invalid("OptimizerOptions: ", why);
+  switch (options.method) {
+    case OptimizerMethod::BFGS: return std::make_unique<Bfgs>(options);
+    case OptimizerMethod::LBFGS: return std::make_unique<Lbfgs>(options);
+    case OptimizerMethod::GAUSS_NEWTON: return std::make_unique<LevenbergMarquardt>(options);
+    case OptimizerMethod::IPOPT: break;
+  }
+  throw_invalid("make_theta_optimizer: Ipopt runs through minimize(), not step by step");
+}
+
+OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start, const OptimizerOptions& options) {
+  std::string why;
+  if (!options.is_valid(&why)) throw_invalid("OptimizerOptions: ", why);
+  PLIANT_CHECK_SIZE(theta_start.size(), problem.scene().robot().nq(), "minimize: size of theta_start");
+  if (!theta_start.allFinite()) throw_invalid("minimize: theta_start is not finite");
+  if (options.method == OptimizerMethod::IPOPT) return minimize_with_ipopt(problem, theta_start, options);
+
+  Timer clock;
+  const long solves0 = problem.scene().statics_solves();
+  OptimizationResult r;
+  auto opt = make_theta_optimizer(options);
+  auto finish = [&](OptimizerStatus status, const std::string& message) {
+    r.status = status;
+    r.message = message;
+    r.theta = problem.scene().theta();
+    r.x = problem.scene().positions();
+    r.objective = problem.value();
+    r.mean_error = problem.mean_error();
+    r.statics_solves = problem.scene().statics_solves() - solves0;
+    r.wall_time = clock.seconds();
+    return r;
+  };
+  if (!opt->start(problem, theta_start))
+    return finish(OptimizerStatus::STATICS_FAILED, "statics failed at the start configuration: " +
+                                                       problem.scene().last_summary().brief_report());
+  r.history.push_back({clock.seconds(), problem.mean_error(), opt->value()});
+  for (int it = 0; it < options.max_iterations; ++it) {
+    const OptimizerStatus s = opt->step(problem);
+    r.iterations = it + 1;
+    r.history.push_back({clock.seconds(), problem.mean_error(), opt->value()});
+    if (s == OptimizerStatus::CONVERGED) return finish(s, "");
+    if (s != OptimizerStatus::MAX_ITERATIONS) return finish(s, "no step lowered the objective");
+    if (options.error_tolerance > 0 && problem.mean_error() <= options.error_tolerance)
+      return finish(OptimizerStatus::CONVERGED, "mean target error below error_tolerance");
+    if (clock.seconds() > options.time_limit) return finish(OptimizerStatus::TIME_LIMIT, "");
+  }
+  return finish(OptimizerStatus::MAX_ITERATIONS, "");
+}
+
+}  // namespace pliant

@@ -1,0 +1,96 @@
+#pragma once
+/// @file
+/// Optimizers over the joint angles: in-house BFGS and L-BFGS with a projected backtracking line
+/// search (the paper's quasi-Newton), Levenberg-Marquardt on the sensitivity Jacobian, and
+/// Ipopt (see ipopt_optimizer.hpp). All return an OptimizationResult.
+
+#include <pliant/control/reduced_problem.hpp>
+
+#include <deque>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace pliant {
+
+enum class OptimizerMethod { BFGS, LBFGS, GAUSS_NEWTON, IPOPT };
+const char* to_string(OptimizerMethod m);
+/// "bfgs", "lbfgs", "gauss_newton" (or "lm"), "ipopt". @throws std::invalid_argument.
+OptimizerMethod optimizer_method_from_string(const std::string& name);
+
+struct OptimizerOptions {
+  OptimizerMethod method = OptimizerMethod::LBFGS;
+  int max_iterations = 200;
+  double gradient_tolerance = 1e-10;    ///< stop when |dO/dtheta|_inf falls below
+  double relative_tolerance = 1e-9;     ///< stop when an iteration lowers O by less than this fraction
+  double error_tolerance = 0.0;         ///< stop when the mean target error (m) falls below
+  double time_limit = std::numeric_limits<double>::infinity();  ///< seconds
+  double max_step = 0.2;                ///< largest joint change of one iteration (rad)
+  int lbfgs_memory = 8;
+  int max_line_search_steps = 20;
+  double armijo = 1e-4;
+  double initial_damping = 1e-3;        ///< Levenberg-Marquardt mu, relative to the mean diagonal of J^T J
+  bool is_valid(std::string* why) const;
+};
+
+enum class OptimizerStatus { CONVERGED, MAX_ITERATIONS, TIME_LIMIT, LINE_SEARCH_FAILED, STATICS_FAILED, FAILED };
+const char* to_string(OptimizerStatus s);
+
+struct HistoryEntry {
+  double time = 0.0;       ///< seconds since the start
+  double error = 0.0;      ///< mean target error (m), NaN without targets
+  double objective = 0.0;
+};
+
+struct OptimizationResult {
+  VecX theta;              ///< best joint angles found (within the limits)
+  VecX x;                  ///< the equilibrium at theta (flat 3n, m)
+  double objective = 0.0;
+  double mean_error = 0.0; ///< mean target error (m)
+  double mean_error_mm() const { return 1e3 * mean_error; }
+  int iterations = 0;
+  long statics_solves = 0;
+  double wall_time = 0.0;  ///< seconds
+  OptimizerStatus status = OptimizerStatus::FAILED;
+  std::string message;
+  std::vector<HistoryEntry> history;  ///< one entry at the start and after every iteration
+  std::string brief_report() const;
+};
+
+/// One optimizer, usable step by step (the interactive controller) or to convergence.
+class ThetaOptimizer {
+ public:
+  virtual ~ThetaOptimizer() = default;
+  virtual OptimizerMethod method() const = 0;
+  /// Evaluate at theta (clamped to the limits) and reset the method's memory.
+  /// @returns false when statics fails at theta.
+  virtual bool start(ReducedProblem& problem, ConstRef<VecX> theta);
+  /// One iteration. CONVERGED when a stopping test holds, FAILED-like statuses on failure, and
+  /// MAX_ITERATIONS to mean "made progress, not converged yet".
+  virtual OptimizerStatus step(ReducedProblem& problem) = 0;
+  /// Forget curvature information (after the objective changed), keeping the current point.
+  virtual void reset_memory() {}
+  const VecX& theta() const { return theta_; }
+  double value() const { return f_; }
+  const VecX& gradient() const { return g_; }
+  /// Re-evaluate value and gradient at the current point (after the objective changed).
+  bool refresh(ReducedProblem& problem);
+
+ protected:
+  explicit ThetaOptimizer(const OptimizerOptions& options) : options_(options) {}
+  /// Backtracking along p from theta_ (projected onto the limits); updates theta_, f_, g_.
+  OptimizerStatus line_search(ReducedProblem& problem, const VecX& p);
+  bool converged(double f_before) const;
+  OptimizerOptions options_;
+  VecX theta_, g_;
+  double f_ = 0.0;
+};
+
+/// Create an in-house optimizer (BFGS, LBFGS or GAUSS_NEWTON).
+std::unique_ptr<ThetaOptimizer> make_theta_optimizer(const OptimizerOptions& options);
+
+/// Minimise from theta_start to convergence with the chosen method (Ipopt included).
+OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start, const OptimizerOptions& options);
+
+}  // namespace pliant

@@ -1,0 +1,42 @@
+#include "reduced_problem.hpp"
+
+#include <cmath>
+
+namespace pliant {
+
+ReducedProblem::ReducedProblem(ShapeScene& scene, const Objective& objective)
+    : scene_(scene), objective_(objective), lower_(scene.robot().lower_limits()), upper_(scene.robot().upper_limits()) {}
+
+bool ReducedProblem::evaluate(ConstRef<VecX> theta, double* f, VecX* g) {
+  const bool at_state = scene_.solved() && theta == scene_.theta();
+  if (!at_state && !scene_.solve(theta).converged()) return false;
+  if (f != nullptr) *f = value();
+  if (g != nullptr) *g = gradient();
+  return true;
+}
+
+double ReducedProblem::value() const { return objective_.value(scene_.positions(), scene_.theta()); }
+
+VecX ReducedProblem::gradient() {
+  VecX gx, gtheta;
+  objective_.gradient(scene_.positions(), scene_.theta(), gx, gtheta);
+  if (objective_.depends_on_x()) gtheta += scene_.adjoint(gx);
+  return gtheta;
+}
+
+VecX ReducedProblem::residuals() const { return objective_.residuals(scene_.positions(), scene_.theta()); }
+
+MatX ReducedProblem::residual_jacobian() {
+  const MatX S = objective_.depends_on_x() ? scene_.sensitivity() : MatX::Zero(scene_.positions().size(), scene_.theta().size());
+  return objective_.residual_jacobian(scene_.positions(), scene_.theta(), S);
+}
+
+MatX ReducedProblem::theta_hessian() const {
+  MatX H = MatX::Zero(scene_.theta().size(), scene_.theta().size());
+  objective_.add_theta_hessian(scene_.theta(), H);
+  return H;
+}
+
+double ReducedProblem::mean_error() const { return objective_.mean_target_error(scene_.positions()); }
+
+}  // namespace pliant

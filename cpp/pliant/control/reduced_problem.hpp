@@ -1,0 +1,43 @@
+#pragma once
+/// @file
+/// The reduced objective O(theta) = O(x(theta), theta) with its adjoint gradient.
+
+#include <pliant/control/objective.hpp>
+#include <pliant/control/shape_scene.hpp>
+
+namespace pliant {
+
+/// Evaluates O(x(theta), theta) on a scene: each evaluation is a (warm-started) statics solve.
+class ReducedProblem {
+ public:
+  ReducedProblem(ShapeScene& scene, const Objective& objective);
+
+  /// Solve statics at theta and evaluate O and, when g is given, dO/dtheta = dO/dtheta|_x +
+  /// (dF/dtheta)^T H^-1 dO/dx (one adjoint back-substitution). Returns false, leaving the scene
+  /// at its previous state, when statics fails there.
+  bool evaluate(ConstRef<VecX> theta, double* f, VecX* g);
+  /// Gradient at the scene's current state (after a successful evaluate).
+  VecX gradient();
+  /// Stacked residuals and their theta-Jacobian (through dx/dtheta) at the current state.
+  VecX residuals() const;
+  MatX residual_jacobian();
+  /// PSD approximation of the theta-Hessian of the theta-only terms at the current state.
+  MatX theta_hessian() const;
+  /// Mean target error (m) at the current state; NaN without targets.
+  double mean_error() const;
+  double value() const;
+
+  ShapeScene& scene() { return scene_; }
+  const Objective& objective() const { return objective_; }
+  const VecX& lower() const { return lower_; }
+  const VecX& upper() const { return upper_; }
+  /// theta clamped into the joint limits.
+  VecX clamp(ConstRef<VecX> theta) const { return theta.cwiseMax(lower_).cwiseMin(upper_); }
+
+ private:
+  ShapeScene& scene_;
+  const Objective& objective_;
+  VecX lower_, upper_;
+};
+
+}  // namespace pliant

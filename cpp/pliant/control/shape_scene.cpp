@@ -1,0 +1,123 @@
+#include "shape_scene.hpp"
+
+#include <pliant/common/errors.hpp>
+
+namespace pliant {
+namespace {
+template <typename T>
+std::shared_ptr<T> non_null(std::shared_ptr<T> p, const char* what) {
+  if (!p) throw_invalid("ShapeScene: ", what, " is null");
+  return p;
+}
+}  // namespace
+
+ShapeScene::ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const TetMesh> mesh,
+                       const Material& material, const Vec3& gravity, double grip_stiffness, ConstRef<VecX> theta0,
+                       const StaticsOptions& options)
+    : robot_(non_null(std::move(robot), "robot")), mesh_(non_null(std::move(mesh), "mesh")), material_(material),
+      gravity_(gravity), theta0_(theta0), theta_(theta0), options_(options),
+      grips_(robot_, mesh_->num_nodes(), grip_stiffness) {
+  material_.validate();
+  PLIANT_CHECK_SIZE(theta0.size(), robot_->nq(), "ShapeScene: size of theta0");
+  if (!theta0.allFinite()) throw_invalid("ShapeScene: theta0 is not finite");
+  const VecX lo = robot_->lower_limits(), hi = robot_->upper_limits();
+  for (Index k = 0; k < theta0.size(); ++k)
+    if (theta0[k] < lo[k] || theta0[k] > hi[k])
+      throw_invalid("ShapeScene: theta0[", k, "] = ", theta0[k], " is outside the limits of joint '",
+                    robot_->coordinate_names()[static_cast<size_t>(k)], "' [", lo[k], ", ", hi[k], "]");
+  x_ = flatten(mesh_->rest_positions());
+}
+
+void ShapeScene::add_grip(const std::string& name, int link, ConstRef<VecXi> nodes) {
+  if (problem_) throw std::logic_error("ShapeScene.add_grip: grips are fixed once the scene was solved");
+  MatX3 rest(nodes.size(), 3);
+  for (Index k = 0; k < nodes.size(); ++k) {
+    if (nodes[k] < 0 || nodes[k] >= mesh_->num_nodes())
+      throw_out_of_range("ShapeScene.add_grip: node ", nodes[k], " outside [0, ", mesh_->num_nodes(), ")");
+    rest.row(k) = mesh_->rest_positions().row(nodes[k]);
+  }
+  grips_.add_grip(name, link, nodes, rest, theta0_);
+}
+
+void ShapeScene::ensure_built() {
+  if (problem_) return;
+  problem_ = std::make_shared<StaticsProblem>(mesh_);
+  elastic_ = std::make_shared<NeoHookeanEnergy>(mesh_, material_);
+  gravity_energy_ = std::make_shared<GravityEnergy>(*mesh_, material_.density, gravity_);
+  problem_->add_energy(elastic_);
+  problem_->add_energy(gravity_energy_);
+  problem_->add_energy(grips_.springs());
+  solver_ = std::make_unique<StaticsSolver>(problem_, options_);
+}
+
+StaticsSummary ShapeScene::solve(ConstRef<VecX> theta) {
+  PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.solve: size of theta");
+  if (!theta.allFinite()) throw_invalid("ShapeScene.solve: theta contains NaN or infinity");
+  ensure_built();
+  const VecX previous_theta = theta_;
+  grips_.set_theta(theta);
+  StaticsSummary s = solver_->solve();
+  ++statics_solves_;
+  last_summary_ = s;
+  if (s.converged()) {
+    theta_ = theta;
+    x_ = solver_->positions();
+    solved_ = true;
+  } else {
+    // keep the last consistent state: springs back at the old theta, solver back at the old x
+    grips_.set_theta(previous_theta);
+    solver_->set_positions(as_positions(x_));
+  }
+  return s;
+}
+
+StaticsSummary ShapeScene::solve_reference() { return solve(theta0_); }
+
+MatX ShapeScene::sensitivity() {
+  if (!solved_) throw std::logic_error("ShapeScene.sensitivity: solve the scene first");
+  if (!solver_->factorize_exact_hessian())
+    throw std::runtime_error("ShapeScene.sensitivity: the Hessian at the solution is not positive definite");
+  return solver_->solve_with_hessian(grips_.force_theta_jacobian());
+}
+
+VecX ShapeScene::adjoint(ConstRef<VecX> g) {
+  PLIANT_CHECK_SIZE(g.size(), 3 * mesh_->num_nodes(), "ShapeScene.adjoint: size of g");
+  if (!solved_) throw std::logic_error("ShapeScene.adjoint: solve the scene first");
+  if (!solver_->factorize_exact_hessian())
+    throw std::runtime_error("ShapeScene.adjoint: the Hessian at the solution is not positive definite");
+  const VecX lambda = solver_->solve_with_hessian(g).col(0);
+  return grips_.force_theta_jacobian().transpose() * lambda;
+}
+
+MatX ShapeScene::finite_difference_sensitivity(double h) {
+  if (!solved_) throw std::logic_error("ShapeScene.finite_difference_sensitivity: solve the scene first");
+  if (!(h > 0.0)) throw_invalid("finite_difference_sensitivity: h must be positive");
+  const VecX theta = theta_, x = x_;
+  MatX D(x.size(), theta.size());
+  for (Index k = 0; k < theta.size(); ++k) {
+    VecX tp = theta, tm = theta;
+    tp[k] += h;
+    tm[k] -= h;
+    solver_->set_positions(as_positions(x));
+    grips_.set_theta(tp);
+    const StaticsSummary sp = solver_->solve();
+    const VecX xp = solver_->positions();
+    solver_->set_positions(as_positions(x));
+    grips_.set_theta(tm);
+    const StaticsSummary sm = solver_->solve();
+    statics_solves_ += 2;
+    if (!sp.converged() || !sm.converged())
+      throw std::runtime_error("finite_difference_sensitivity: a perturbed statics solve failed: " +
+                               (sp.converged() ? sm : sp).brief_report());
+    D.col(k) = (xp - solver_->positions()) / (2 * h);
+  }
+  // back to the state we started from, with its factorization
+  solver_->set_positions(as_positions(x));
+  grips_.set_theta(theta);
+  solver_->solve();
+  ++statics_solves_;
+  x_ = solver_->positions();
+  return D;
+}
+
+}  // namespace pliant

@@ -1,0 +1,88 @@
+#pragma once
+/// @file
+/// A robot holding an elastic object: statics x(theta), the sensitivity dx/dtheta and the adjoint.
+
+#include <pliant/control/grip_coupling.hpp>
+#include <pliant/energies/gravity_energy.hpp>
+#include <pliant/energies/neo_hookean_energy.hpp>
+#include <pliant/solvers/statics_solver.hpp>
+
+#include <memory>
+#include <string>
+
+namespace pliant {
+
+/// Robot + elastic object + grips + reference configuration theta0. The object's pose for joint
+/// angles theta is the equilibrium x(theta) of elastic energy, gravity and grip springs.
+///
+/// A scene always holds a consistent converged state (theta, x): a statics solve that fails
+/// leaves the previous state in place and reports the failure in its summary.
+class ShapeScene {
+ public:
+  /// @param[in] grip_stiffness K (N/m) of the grip springs.
+  /// @param[in] theta0 the reference configuration (rad), within the joint limits.
+  ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const TetMesh> mesh, const Material& material,
+             const Vec3& gravity, double grip_stiffness, ConstRef<VecX> theta0, const StaticsOptions& options = {});
+
+  /// Grip nodes with `link` (their rest positions are taken as held at theta0). Before the first solve.
+  void add_grip(const std::string& name, int link, ConstRef<VecXi> nodes);
+
+  /// Solve statics at theta, warm-started from the current state. On failure the previous state
+  /// is kept. @throws std::invalid_argument when theta has the wrong size or is not finite.
+  StaticsSummary solve(ConstRef<VecX> theta);
+  /// The rest state solved at theta0 (the first solve); also resets to it later.
+  StaticsSummary solve_reference();
+
+  const VecX& theta() const { return theta_; }
+  const VecX& theta0() const { return theta0_; }
+  /// Flat 3n positions of the current state (m).
+  const VecX& positions() const { return x_; }
+  bool solved() const { return solved_; }
+
+  /// dx/dtheta (3n x nq) at the current state: H^-1 dF/dtheta, nq back-substitutions with the
+  /// factorization Newton holds at the solution (factorizing only if it holds none).
+  MatX sensitivity();
+  /// (dF/dtheta)^T H^-1 g: the theta-gradient that a force-free state adds to an objective
+  /// whose x-gradient is g (size 3n), i.e. the adjoint term of dO/dtheta. One back-substitution.
+  VecX adjoint(ConstRef<VecX> g);
+  /// Central finite differences of x(theta) with step h (rad): 2 nq statics solves; the
+  /// state is restored afterwards. The reference the analytic sensitivity is tested against.
+  MatX finite_difference_sensitivity(double h = 1e-6);
+
+  /// Number of statics solves so far (including failed ones).
+  long statics_solves() const { return statics_solves_; }
+  const StaticsSummary& last_summary() const { return last_summary_; }
+
+  const RobotModel& robot() const { return *robot_; }
+  std::shared_ptr<const RobotModel> robot_ptr() const { return robot_; }
+  const TetMesh& mesh() const { return *mesh_; }
+  std::shared_ptr<const TetMesh> mesh_ptr() const { return mesh_; }
+  const Material& material() const { return material_; }
+  const Vec3& gravity() const { return gravity_; }
+  GripCoupling& grips() { return grips_; }
+  const GripCoupling& grips() const { return grips_; }
+  StaticsSolver& solver() { ensure_built(); return *solver_; }
+  StaticsProblem& problem() { ensure_built(); return *problem_; }
+  const NeoHookeanEnergy& elastic() const { return *elastic_; }
+  const GravityEnergy& gravity_energy() const { return *gravity_energy_; }
+
+ private:
+  void ensure_built();
+  std::shared_ptr<const RobotModel> robot_;
+  std::shared_ptr<const TetMesh> mesh_;
+  Material material_;
+  Vec3 gravity_;
+  VecX theta0_, theta_;
+  StaticsOptions options_;
+  GripCoupling grips_;
+  std::shared_ptr<NeoHookeanEnergy> elastic_;
+  std::shared_ptr<GravityEnergy> gravity_energy_;
+  std::shared_ptr<StaticsProblem> problem_;
+  std::unique_ptr<StaticsSolver> solver_;
+  VecX x_;
+  bool solved_ = false;
+  long statics_solves_ = 0;
+  StaticsSummary last_summary_;
+};
+
+}  // namespace pliant

@@ -1,0 +1,109 @@
+#include <pliant/kinematics/collision_model.hpp>
+#include <pliant/kinematics/urdf_loader.hpp>
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+namespace pliant {
+namespace {
+
+// Two 2-link arms on a base; the hands carry fixed tool links.
+const char* kTwoArms = R"(<robot name="two_arms">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="ltool"/><link name="r1"/><link name="r2"/>
+  <joint name="lj1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0.2 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="lj2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="lt" type="fixed"><parent link="l2"/><child link="ltool"/><origin xyz="0.3 0 0"/></joint>
+  <joint name="rj1" type="revolute"><parent link="base"/><child link="r1"/><origin xyz="0 -0.2 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="rj2" type="revolute"><parent link="r1"/><child link="r2"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+</robot>)";
+
+const char* kSpheres = R"(# test spheres
+sphere base 0 0 0 0.05
+sphere l1 0.15 0 0 0.04
+sphere l2 0.15 0 0 0.04
+sphere ltool 0 0 0 0.03   # same rigid body as l2
+sphere r1 0.15 0 0 0.04
+sphere r2 0.15 0 0 0.04
+ignore base r2
+)";
+
+TEST(CollisionModel, PairsSkipSameBodyAdjacentAndIgnored) {
+  const RobotModel m = load_urdf_string(kTwoArms);
+  const CollisionModel c = CollisionModel::from_string(m, kSpheres);
+  EXPECT_EQ(c.num_spheres(), 6);
+  EXPECT_EQ(c.body_of_link()[static_cast<size_t>(m.link_index("ltool"))], c.body_of_link()[static_cast<size_t>(m.link_index("l2"))]);
+  // spheres: 0 base, 1 l1, 2 l2, 3 ltool, 4 r1, 5 r2
+  std::set<std::pair<int, int>> expected{{0, 2}, {0, 3}, {1, 4}, {1, 5}, {2, 4}, {2, 5}, {3, 4}, {3, 5}};
+  std::set<std::pair<int, int>> got(c.pairs().begin(), c.pairs().end());
+  EXPECT_EQ(got, expected);
+}
+
+TEST(CollisionModel, DistanceAndJacobianMatchFiniteDifferences) {
+  const RobotModel m = load_urdf_string(kTwoArms);
+  const CollisionModel c = CollisionModel::from_string(m, kSpheres);
+  RobotData d(m);
+  VecX q(4);
+  q << 0.4, -0.9, -0.3, 1.1;
+  forward_kinematics(m, d, q);
+  VecX dist(c.num_pairs());
+  c.distances(d, dist);
+  MatX J(c.num_pairs(), m.nq());
+  c.distance_jacobian(m, d, J);
+  const double h = 1e-7;
+  for (int k = 0; k < m.nq(); ++k) {
+    VecX qp = q, qm = q;
+    qp[k] += h;
+    qm[k] -= h;
+    VecX dp(c.num_pairs()), dm(c.num_pairs());
+    forward_kinematics(m, d, qp);
+    c.distances(d, dp);
+    forward_kinematics(m, d, qm);
+    c.distances(d, dm);
+    EXPECT_LT(((dp - dm) / (2 * h) - J.col(k)).cwiseAbs().maxCoeff(), 1e-7);
+  }
+}
+
+TEST(CollisionModel, ReportsOverlapWhenHandsMeet) {
+  const RobotModel m = load_urdf_string(kTwoArms);
+  const CollisionModel c = CollisionModel::from_string(m, kSpheres);
+  RobotData d(m);
+  VecX apart(4), crossed(4);
+  apart << 0.6, 0.0, -0.6, 0.0;
+  // the elbows meet on the centre line and the forearms fold into each other
+  const double meet = -std::asin(0.2 / 0.3);
+  crossed << meet, 0.8, -meet, -0.8;
+  VecX dist(c.num_pairs());
+  forward_kinematics(m, d, apart);
+  c.distances(d, dist);
+  EXPECT_GT(dist.minCoeff(), 0.0);
+  forward_kinematics(m, d, crossed);
+  c.distances(d, dist);
+  EXPECT_LT(dist.minCoeff(), 0.0);
+  EXPECT_FALSE(c.pairs_within(d, 0.0).empty());
+}
+
+TEST(CollisionModel, FileErrorsNameTheLine) {
+  const RobotModel m = load_urdf_string(kTwoArms);
+  auto expect_error = [&](const std::string& text, const std::string& fragment) {
+    try {
+      CollisionModel::from_string(m, text, "s.txt");
+      FAIL() << fragment;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  };
+  expect_error("sphere base 0 0 0 0.1\nsphere hand 0 0 0 0.1\n", "s.txt:2: unknown link 'hand'");
+  expect_error("sphere base 0 0 0\n", "s.txt:1: expected 'sphere");
+  expect_error("sphere base 0 0 0 -1\n", "s.txt:1: sphere needs");
+  expect_error("cube base 0 0 0 1\n", "s.txt:1: unknown entry 'cube'");
+  expect_error("# nothing\n", "no spheres");
+}
+
+}  // namespace
+}  // namespace pliant
