@@ -14,6 +14,7 @@ nanobind_add_module(_core NB_STATIC
   common.hpp
   mesh.cpp
   fem.cpp
-  kinematics.cpp)
+  kinematics.cpp
+  control.cpp)
 target_link_libraries(_core PRIVATE pliant::core)
 install(TARGETS _core LIBRARY DESTINATION pliant)

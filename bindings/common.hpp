@@ -23,5 +23,6 @@ namespace pliant::bindings {
 void bind_mesh(nb::module_& m);
 void bind_fem(nb::module_& m);
 void bind_kinematics(nb::module_& m);
+void bind_control(nb::module_& m);
 
 }  // namespace pliant::bindings

@@ -13,4 +13,6 @@ NB_MODULE(_core, m) {
   pliant::bindings::bind_fem(fem);
   nb::module_ kin = m.def_submodule("kinematics", "URDF robot models, forward kinematics, Jacobians, collision spheres.");
   pliant::bindings::bind_kinematics(kin);
+  nb::module_ control = m.def_submodule("control", "Scenes, sensitivities, objectives and optimizers over joint angles.");
+  pliant::bindings::bind_control(control);
 }

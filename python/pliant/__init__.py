@@ -7,7 +7,7 @@ package re-exports it with a Pythonic layer. Units are SI throughout (m, N, Pa, 
 from __future__ import annotations
 
 from . import _core
-from . import io, mesh, robots, statics
+from . import control, io, mesh, robots, scenes, statics
 from .export import export_state, load_state
 from .mesh import (
     SurfaceMesh,
@@ -39,6 +39,8 @@ __all__ = [
     "mesh",
     "statics",
     "robots",
+    "control",
+    "scenes",
     "TetMesh",
     "SurfaceMesh",
     "make_box",

@@ -36,7 +36,7 @@ import numpy as np
 
 from . import io as _io
 
-__all__ = ["export_state", "load_state", "NPZ_FORMAT_VERSION"]
+__all__ = ["export_state", "export_scene", "load_state", "NPZ_FORMAT_VERSION"]
 
 NPZ_FORMAT_VERSION = 1
 
@@ -99,3 +99,72 @@ def load_state(path: str | PathLike) -> dict:
     """Read an exported ``.npz`` back into a dict of numpy arrays (scalars as 0-d arrays)."""
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
+
+
+def export_scene(path: str | PathLike, scene, objective=None, **extra) -> None:
+    """Write a scene's current state. ``.npz`` carries the statics keys above, with the grips
+    written as anchors (``anchor_nodes`` = gripped nodes, ``anchor_targets`` = the gripper-fixed
+    points T_e(theta) l_i, ``anchor_stiffness`` = K), plus ``theta`` (nq,) rad, ``joint_names``,
+    ``grip_names`` and, from the objective's NodeTargets terms, ``target_nodes`` (t,) and
+    ``target_positions`` (t, 3); CenterlineTarget terms add ``centerline_targets`` (s, 3) and
+    ``centerline_centers`` (s, 3). ``.vtu`` carries the solved mesh with displacement, force,
+    gripped and targeted point data."""
+    from . import control
+
+    path = Path(path)
+    core = scene.core
+    x = core.positions
+    forces = -core.problem.gradient(x)
+    gripped = np.asarray(core.grip_nodes, dtype=np.int64)
+    free = np.ones(scene.mesh.num_nodes, dtype=bool)
+    free[core.solver.fixed_nodes] = False
+    residual = float(np.max(np.linalg.norm(forces[free], axis=1)))
+    t_nodes, t_pos, c_targets, c_centers = [], [], [], []
+    for term in objective.terms if objective is not None else []:
+        if isinstance(term, control.NodeTargets):
+            t_nodes.append(np.asarray(term.nodes, dtype=np.int64))
+            t_pos.append(np.asarray(term.targets).reshape(-1, 3))
+        elif isinstance(term, control.CenterlineTarget) and term.has_curve:
+            c_targets.append(np.asarray(term.station_targets))
+            c_centers.append(term.centers(x))
+    target_nodes = np.concatenate(t_nodes) if t_nodes else np.zeros(0, np.int64)
+    target_positions = np.concatenate(t_pos) if t_pos else np.zeros((0, 3))
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        arrays = dict(
+            format_version=np.int64(NPZ_FORMAT_VERSION),
+            rest_positions=scene.mesh.rest_positions,
+            positions=x,
+            tets=scene.mesh.tets,
+            youngs_modulus=np.float64(scene.material.youngs_modulus),
+            poisson_ratio=np.float64(scene.material.poisson_ratio),
+            density=np.float64(scene.material.density),
+            gravity=np.asarray(scene.gravity, dtype=np.float64),
+            anchor_nodes=gripped,
+            anchor_targets=np.asarray(core.grip_targets),
+            anchor_stiffness=np.float64(core.grip_stiffness),
+            fixed_nodes=np.asarray(core.solver.fixed_nodes, dtype=np.int64),
+            status=np.str_(core.last_summary.status.name if core.solved else "NOT_SOLVED"),
+            residual=np.float64(residual),
+            theta=np.asarray(core.theta),
+            joint_names=np.array(scene.robot.joint_names),
+            grip_names=np.array(core.grip_names()),
+            target_nodes=target_nodes,
+            target_positions=target_positions,
+        )
+        if c_targets:
+            arrays["centerline_targets"] = np.concatenate(c_targets)
+            arrays["centerline_centers"] = np.concatenate(c_centers)
+        arrays.update({k: np.asarray(v) for k, v in extra.items()})
+        np.savez(path, **arrays)
+    elif suffix == ".vtu":
+        flags = np.zeros(scene.mesh.num_nodes)
+        flags[gripped] = 1.0
+        targeted = np.zeros(scene.mesh.num_nodes)
+        targeted[target_nodes] = 1.0
+        point_data = {"displacement": x - scene.mesh.rest_positions, "force": forces, "gripped": flags,
+                      "targeted": targeted}
+        point_data.update({k: np.asarray(v) for k, v in extra.items()})
+        _io.write_vtu(path, x, scene.mesh.tets, point_data=point_data, cell_data={"volume_ratio": core.volume_ratios()})
+    else:
+        raise ValueError(f"export: unknown suffix {path.suffix!r} for {path} (use .npz or .vtu)")

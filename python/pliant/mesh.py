@@ -39,7 +39,7 @@ __all__ = [
 BAR_LENGTH = 0.32
 BAR_WIDTH = 0.03
 DEFAULT_BAR_FILE = "bar_320x30x30.msh"
-DEFAULT_FRAME_FILE = "frame_200x30x15.msh"
+DEFAULT_FRAME_FILE = "frame_330x30x15.msh"
 
 
 def make_box(size, cells, center=(0.0, 0.0, 0.0)) -> TetMesh:
@@ -105,5 +105,6 @@ def default_bar() -> TetMesh:
 
 
 def default_frame() -> TetMesh:
-    """The shipped 200 mm square frame (30 mm bars, 15 mm thick) in the x-y plane."""
+    """The shipped 330 mm square frame (30 mm bars, 15 mm thick) in the x-y plane: its opposite
+    bars' centre lines are 0.30 m apart, the grasp distance of YuMi's reference pose."""
     return load_mesh(mesh_path(DEFAULT_FRAME_FILE))

@@ -20,8 +20,8 @@ RECIPES = {
         "make_bar(cells_across=6): make_box(size=[0.32, 0.03, 0.03], cells=[54, 6, 6])",
     ),
     DEFAULT_FRAME_FILE: (
-        lambda: make_square_frame(0.2, 0.03, 0.015, cells_across=3, layers=2),
-        "make_square_frame(outer_size=0.2, bar_width=0.03, thickness=0.015, cells_across=3, layers=2)",
+        lambda: make_square_frame(0.33, 0.03, 0.015, cells_across=3, layers=2),
+        "make_square_frame(outer_size=0.33, bar_width=0.03, thickness=0.015, cells_across=3, layers=2)",
     ),
 }
 

@@ -36,7 +36,7 @@ def test_shipped_meshes_match_their_recipes():
     assert bar.num_tets == 1458
     np.testing.assert_allclose(bar.bbox_max - bar.bbox_min, [0.32, 0.03, 0.03], atol=1e-15)
     frame = pliant.default_frame()
-    assert frame.total_volume == pytest.approx((0.2**2 - 0.14**2) * 0.015, rel=1e-12)
+    assert frame.total_volume == pytest.approx((0.33**2 - 0.27**2) * 0.015, rel=1e-12)
 
 
 @pytest.mark.parametrize("suffix", [".msh", ".vtu", ".mesh"])

@@ -67,14 +67,16 @@ std::string OptimizationResult::brief_report() const {
 
 bool ThetaOptimizer::start(ReducedProblem& problem, ConstRef<VecX> theta) {
   const VecX t = problem.clamp(theta);
-  if (!problem.evaluate(t, &f_, &g_)) return false;
-  theta_ = t;
+  double f;
+  VecX g;
+  if (!problem.evaluate(t, &f, &g)) return false;
+  accept(problem, f, g);
   reset_memory();
   return true;
 }
 
 bool ThetaOptimizer::refresh(ReducedProblem& problem) {
-  // the scene may have moved (another user of it): evaluate at our point explicitly
+  return_to_current(problem);
   return problem.evaluate(theta_, &f_, &g_);
 }
 
@@ -97,16 +99,15 @@ OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX&
     const double slope = g_.dot(step);
     if (step.cwiseAbs().maxCoeff() == 0.0) break;
     if (slope >= 0) continue;  // projection turned the step uphill: shorten it
+    // every trial starts from the current equilibrium, so all stay on its branch
+    return_to_current(problem);
     if (!problem.evaluate(trial, &f, &g)) continue;  // statics failed there: shorter step
     if (f <= f_ + options_.armijo * slope) {
-      theta_ = trial;
-      f_ = f;
-      g_ = g;
+      accept(problem, f, g);
       return OptimizerStatus::MAX_ITERATIONS;
     }
   }
-  // leave the scene at our point again
-  problem.evaluate(theta_, nullptr, nullptr);
+  return_to_current(problem);
   return OptimizerStatus::LINE_SEARCH_FAILED;
 }
 
@@ -237,11 +238,10 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       VecX g;
       // predicted decrease of the local quadratic model
       const double predicted = -(g_.dot(step) + 0.5 * step.dot(H * step));
+      return_to_current(problem);
       if (problem.evaluate(trial, &f, &g) && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
-        theta_ = trial;
-        f_ = f;
-        g_ = g;
+        accept(problem, f, g);
         mu_ *= rho > 0.75 ? 0.3 : (rho < 0.25 ? 2.0 : 1.0);
         mu_ = std::max(mu_, 1e-15 * std::max(H.diagonal().mean(), 1e-12));
         (void)n;
@@ -249,7 +249,8 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       }
       mu_ *= 10.0;
     }
-    problem.evaluate(theta_old, nullptr, nullptr);
+    (void)theta_old;
+    return_to_current(problem);
     return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::LINE_SEARCH_FAILED;
   }
 
@@ -297,11 +298,14 @@ OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start,
     return finish(OptimizerStatus::STATICS_FAILED, "statics failed at the start configuration: " +
                                                        problem.scene().last_summary().brief_report());
   r.history.push_back({clock.seconds(), problem.mean_error(), opt->value()});
+  const double g0 = opt->gradient().cwiseAbs().maxCoeff();
   for (int it = 0; it < options.max_iterations; ++it) {
     const OptimizerStatus s = opt->step(problem);
     r.iterations = it + 1;
     r.history.push_back({clock.seconds(), problem.mean_error(), opt->value()});
     if (s == OptimizerStatus::CONVERGED) return finish(s, "");
+    if (s == OptimizerStatus::LINE_SEARCH_FAILED && opt->gradient().cwiseAbs().maxCoeff() <= 1e-5 * g0)
+      return finish(OptimizerStatus::CONVERGED, "no further decrease at the statics tolerance");
     if (s != OptimizerStatus::MAX_ITERATIONS) return finish(s, "no step lowered the objective");
     if (options.error_tolerance > 0 && problem.mean_error() <= options.error_tolerance)
       return finish(OptimizerStatus::CONVERGED, "mean target error below error_tolerance");

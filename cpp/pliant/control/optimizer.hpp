@@ -82,8 +82,17 @@ class ThetaOptimizer {
   /// Backtracking along p from theta_ (projected onto the limits); updates theta_, f_, g_.
   OptimizerStatus line_search(ReducedProblem& problem, const VecX& p);
   bool converged(double f_before) const;
+  /// Put the scene back at the current point (theta_, x_) exactly.
+  void return_to_current(ReducedProblem& problem) const { problem.scene().set_state(theta_, x_); }
+  /// Record the scene's state as the current point.
+  void accept(ReducedProblem& problem, double f, const VecX& g) {
+    theta_ = problem.scene().theta();
+    x_ = problem.scene().positions();
+    f_ = f;
+    g_ = g;
+  }
   OptimizerOptions options_;
-  VecX theta_, g_;
+  VecX theta_, g_, x_;
   double f_ = 0.0;
 };
 

@@ -54,21 +54,50 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta) {
   PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.solve: size of theta");
   if (!theta.allFinite()) throw_invalid("ShapeScene.solve: theta contains NaN or infinity");
   ensure_built();
-  const VecX previous_theta = theta_;
+  const VecX theta_before = theta_, x_before = x_;
+  StaticsSummary s = solve_from_state(theta);
+  // a large step can leave Newton's basin: retry from the state we started from by
+  // continuation, moving theta in 2, 4, ... equal steps
+  for (int pieces = 2; !s.converged() && solved_ && pieces <= kMaxContinuationPieces; pieces *= 2) {
+    restore_state(theta_before, x_before);
+    for (int k = 1; k <= pieces; ++k) {
+      s = solve_from_state(theta_before + (theta - theta_before) * (static_cast<double>(k) / pieces));
+      if (!s.converged()) break;
+    }
+  }
+  if (!s.converged()) restore_state(theta_before, x_before);
+  last_summary_ = s;
+  return s;
+}
+
+StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
   grips_.set_theta(theta);
   StaticsSummary s = solver_->solve();
   ++statics_solves_;
-  last_summary_ = s;
   if (s.converged()) {
     theta_ = theta;
     x_ = solver_->positions();
     solved_ = true;
   } else {
-    // keep the last consistent state: springs back at the old theta, solver back at the old x
-    grips_.set_theta(previous_theta);
-    solver_->set_positions(as_positions(x_));
+    restore_state(theta_, x_);
   }
   return s;
+}
+
+void ShapeScene::set_state(ConstRef<VecX> theta, ConstRef<VecX> x) {
+  PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.set_state: size of theta");
+  PLIANT_CHECK_SIZE(x.size(), 3 * mesh_->num_nodes(), "ShapeScene.set_state: size of x");
+  ensure_built();
+  if (theta == theta_ && x == x_) return;
+  restore_state(theta, x);
+  solved_ = true;
+}
+
+void ShapeScene::restore_state(const VecX& theta, const VecX& x) {
+  theta_ = theta;
+  x_ = x;
+  grips_.set_theta(theta_);
+  solver_->set_positions(as_positions(x_));
 }
 
 StaticsSummary ShapeScene::solve_reference() { return solve(theta0_); }

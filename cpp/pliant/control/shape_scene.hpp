@@ -27,12 +27,18 @@ class ShapeScene {
   /// Grip nodes with `link` (their rest positions are taken as held at theta0). Before the first solve.
   void add_grip(const std::string& name, int link, ConstRef<VecXi> nodes);
 
-  /// Solve statics at theta, warm-started from the current state. On failure the previous state
-  /// is kept. @throws std::invalid_argument when theta has the wrong size or is not finite.
+  /// Solve statics at theta, warm-started from the current state; if Newton fails from there,
+  /// retry by continuation (theta reached in 2, 4, 8, 16 equal steps from the current state).
+  /// On failure the previous state is kept. @throws std::invalid_argument when theta has the
+  /// wrong size or is not finite.
   StaticsSummary solve(ConstRef<VecX> theta);
   /// The rest state solved at theta0 (the first solve); also resets to it later.
   StaticsSummary solve_reference();
 
+  /// Return to a state (theta, x) this scene converged to before, exactly: x(theta) can have
+  /// several equilibria (a buckled bar), so re-solving at theta from elsewhere is not the same.
+  /// No solve is done; the factorization is rebuilt lazily. @pre x is an equilibrium at theta.
+  void set_state(ConstRef<VecX> theta, ConstRef<VecX> x);
   const VecX& theta() const { return theta_; }
   const VecX& theta0() const { return theta0_; }
   /// Flat 3n positions of the current state (m).
@@ -67,7 +73,10 @@ class ShapeScene {
   const GravityEnergy& gravity_energy() const { return *gravity_energy_; }
 
  private:
+  static constexpr int kMaxContinuationPieces = 16;
   void ensure_built();
+  StaticsSummary solve_from_state(const VecX& theta);
+  void restore_state(const VecX& theta, const VecX& x);
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const TetMesh> mesh_;
   Material material_;

@@ -1,0 +1,192 @@
+"""Scenes: a robot holding an elastic object. ``yumi_bar()`` is pliant's default scene.
+
+The object's rest mesh is placed in the world so that, at the reference configuration theta0,
+the gripped regions sit in the grippers; the grip springs then keep them there as theta moves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import control, export, robots
+from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
+from .statics import Material, StaticsOptions, STANDARD_GRAVITY, default_anchor_stiffness
+
+__all__ = ["Scene", "yumi_bar", "yumi_frame", "place_mesh", "grip_stiffness"]
+
+
+def grip_stiffness(mesh: TetMesh, material: Material) -> float:
+    """K = 10 E h (N/m), as for anchors: a gripped node stays within ~1 um of its gripper under
+    the object's weight while Newton's matrix stays well conditioned."""
+    return default_anchor_stiffness(mesh, material)
+
+
+def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
+    """The mesh with rest positions R X + t (a proper rotation keeps elements positively oriented)."""
+    R = np.asarray(rotation, dtype=np.float64)
+    if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise ValueError("rotation must be a proper 3 x 3 rotation matrix")
+    X = mesh.rest_positions @ R.T + np.asarray(translation, dtype=np.float64)
+    return TetMesh(np.ascontiguousarray(X), mesh.tets)
+
+
+@dataclass
+class Scene:
+    """Robot + elastic object + grips + theta0, with the C++ ShapeScene that solves it."""
+
+    robot: robots.Robot
+    mesh: TetMesh
+    material: Material
+    gravity: np.ndarray
+    core: control.ShapeScene
+    name: str = "scene"
+    axis: np.ndarray | None = None  #: world rest axis of a bar (for centre-line targets)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def theta0(self) -> np.ndarray:
+        return self.core.theta0
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.core.theta
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) current equilibrium (m)."""
+        return self.core.positions
+
+    def solve(self, theta=None):
+        """Statics at theta (default: theta0). Returns the StaticsSummary; a failure keeps the
+        previous state and is reported in the summary."""
+        theta = self.theta0 if theta is None else np.asarray(theta, dtype=np.float64)
+        return self.core.solve(theta)
+
+    def sensitivity(self) -> np.ndarray:
+        """dx/dtheta (3n, nq) at the current state."""
+        return self.core.sensitivity()
+
+    # --- objectives ---------------------------------------------------------------------------
+    def node_targets(self, nodes, targets, weight: float = 1.0) -> control.NodeTargets:
+        return control.NodeTargets(self.mesh.num_nodes, np.asarray(nodes, dtype=np.int64).reshape(-1),
+                                   np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 3), weight)
+
+    def centerline_target(self, num_stations: int | None = None, weight: float = 1.0) -> control.CenterlineTarget:
+        if self.axis is None:
+            raise ValueError(f"scene {self.name!r} has no bar axis; centre-line targets are for bars and ropes")
+        n = num_stations if num_stations is not None else self.info.get("stations", 28)
+        return control.CenterlineTarget(self.mesh, self.axis, int(n), weight)
+
+    def joint_limit_barrier(self, barrier: control.Barrier | None = None) -> control.JointLimitBarrier:
+        b = control.JointLimitBarrier.default_barrier() if barrier is None else barrier
+        return control.JointLimitBarrier(self.robot.lower_limits, self.robot.upper_limits, b)
+
+    def collision_barrier(self, barrier: control.Barrier | None = None) -> control.CollisionBarrier:
+        if self.robot.collision is None:
+            raise ValueError("the robot has no collision model")
+        b = control.CollisionBarrier.default_barrier() if barrier is None else barrier
+        return control.CollisionBarrier(self.robot.model, self.robot.collision, b)
+
+    def objective(self, *terms, joint_limits: bool = True, collisions: bool = True) -> control.Objective:
+        """An Objective of the given terms plus (by default) the joint-limit and collision barriers."""
+        o = control.Objective()
+        for t in terms:
+            o.add_term(t)
+        if joint_limits:
+            o.add_term(self.joint_limit_barrier())
+        if collisions and self.robot.collision is not None:
+            o.add_term(self.collision_barrier())
+        return o
+
+    def nearest_node(self, point) -> int:
+        """Index of the node nearest to a world point at the current state."""
+        d = np.linalg.norm(self.positions - np.asarray(point, dtype=np.float64), axis=1)
+        return int(np.argmin(d))
+
+    def export(self, path, objective: control.Objective | None = None, **extra) -> None:
+        """Write the current state (.npz with the statics keys plus theta, joint_names, target_nodes,
+        target_positions; or .vtu), grips written as anchors (see :mod:`pliant.export`)."""
+        export.export_scene(path, self, objective, **extra)
+
+
+def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, options, name) -> Scene:
+    """Place a bar mesh (along its local x, centred) between the two grasp frames at theta0."""
+    theta0 = robot.configurations["reference"]
+    poses = robot.forward_kinematics(theta0)
+    pl = poses[robot.link_index(robot.GRASP_LINKS["left"])][:3, 3]
+    pr = poses[robot.link_index(robot.GRASP_LINKS["right"])][:3, 3]
+    axis = (pr - pl) / np.linalg.norm(pr - pl)
+    lo, hi = mesh_local.bbox_min[0], mesh_local.bbox_max[0]
+    length = hi - lo
+    # local x -> from the left to the right grasp point, local z -> as close to world up as possible
+    up = np.array([0.0, 0.0, 1.0]) - axis * axis[2]
+    up /= np.linalg.norm(up)
+    R = np.column_stack([axis, np.cross(up, axis), up])
+    centre_local = np.array([(lo + hi) / 2, 0.0, 0.0])
+    mesh = place_mesh(mesh_local, R, (pl + pr) / 2 - R @ centre_local)
+    s = (mesh.rest_positions - (pl + pr) / 2) @ axis  # rest coordinate along the bar
+    left_nodes = np.flatnonzero(s <= -length / 2 + grip_length + 1e-9)
+    right_nodes = np.flatnonzero(s >= length / 2 - grip_length - 1e-9)
+    K = grip_stiffness(mesh, material) if stiffness is None else float(stiffness)
+    core = control.ShapeScene(robot.model, mesh, material, np.asarray(gravity, dtype=np.float64), K, theta0,
+                              options if options is not None else StaticsOptions())
+    core.add_grip("left", robot.link_index(robot.GRASP_LINKS["left"]), left_nodes)
+    core.add_grip("right", robot.link_index(robot.GRASP_LINKS["right"]), right_nodes)
+    layers = len(np.unique(np.round(mesh_local.rest_positions[:, 0], 9)))
+    scene = Scene(robot, mesh, material, np.asarray(gravity, dtype=np.float64), core, name, axis,
+                  {"stations": layers, "grip_length": grip_length, "length": length})
+    summary = core.solve_reference()
+    if not summary.converged:
+        raise RuntimeError(f"{name}: statics at theta0 failed: {summary.brief_report()}")
+    return scene
+
+
+def yumi_bar(mesh: TetMesh | str | None = None, material: Material | None = None, gravity=STANDARD_GRAVITY,
+             grip_length: float = 0.02, stiffness: float | None = None,
+             statics: StaticsOptions | None = None) -> Scene:
+    """pliant's default scene: YuMi in its reference pose holding the 320 mm foam bar between its
+    grippers, each gripper holding the last ``grip_length`` (2 cm) of its end. ``mesh`` is any bar
+    mesh along its local x (a TetMesh or a file), default the shipped 1458-tet bar."""
+    robot = robots.yumi()
+    m = default_bar() if mesh is None else (load_mesh(mesh) if isinstance(mesh, str) else mesh)
+    return _bar_scene(robot, m, material if material is not None else Material(), gravity, grip_length, stiffness,
+                      statics, "yumi_bar")
+
+
+def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiffness: float | None = None,
+               statics: StaticsOptions | None = None) -> Scene:
+    """YuMi holding the shipped square frame (330 mm, 30 mm bars) horizontally by the middle of
+    two opposite bars, 2 cm of each bar in each gripper (the setting of the paper's Fig. 4)."""
+    from .mesh import default_frame
+
+    robot = robots.yumi()
+    frame = default_frame()
+    mat = material if material is not None else Material()
+    theta0 = robot.configurations["reference"]
+    poses = robot.forward_kinematics(theta0)
+    pl = poses[robot.link_index(robot.GRASP_LINKS["left"])][:3, 3]
+    pr = poses[robot.link_index(robot.GRASP_LINKS["right"])][:3, 3]
+    axis = (pr - pl) / np.linalg.norm(pr - pl)
+    # frame local y -> the grasp line (left at +y), local z -> up
+    up = np.array([0.0, 0.0, 1.0]) - axis * axis[2]
+    up /= np.linalg.norm(up)
+    R = np.column_stack([np.cross(-axis, up), -axis, up])
+    mesh = place_mesh(frame, R, (pl + pr) / 2)
+    half = frame.bbox_max[1]  # outer half-size
+    width = 0.03
+    local = frame.rest_positions
+    near_x = np.abs(local[:, 0]) <= 0.01 + 1e-9
+    left_nodes = np.flatnonzero(near_x & (local[:, 1] >= half - width - 1e-9))
+    right_nodes = np.flatnonzero(near_x & (local[:, 1] <= -half + width + 1e-9))
+    K = grip_stiffness(mesh, mat) if stiffness is None else float(stiffness)
+    core = control.ShapeScene(robot.model, mesh, mat, np.asarray(gravity, dtype=np.float64), K, theta0,
+                              statics if statics is not None else StaticsOptions())
+    core.add_grip("left", robot.link_index(robot.GRASP_LINKS["left"]), left_nodes)
+    core.add_grip("right", robot.link_index(robot.GRASP_LINKS["right"]), right_nodes)
+    scene = Scene(robot, mesh, mat, np.asarray(gravity, dtype=np.float64), core, "yumi_frame", None, {})
+    summary = core.solve_reference()
+    if not summary.converged:
+        raise RuntimeError(f"yumi_frame: statics at theta0 failed: {summary.brief_report()}")
+    return scene
