@@ -182,7 +182,8 @@ void bind_fem(nb::module_& m) {
       .value("MAX_ITERATIONS", StaticsStatus::MAX_ITERATIONS)
       .value("LINE_SEARCH_FAILED", StaticsStatus::LINE_SEARCH_FAILED)
       .value("LINEAR_SOLVE_FAILED", StaticsStatus::LINEAR_SOLVE_FAILED)
-      .value("INVALID_START", StaticsStatus::INVALID_START);
+      .value("INVALID_START", StaticsStatus::INVALID_START)
+      .value("UNSTABLE", StaticsStatus::UNSTABLE);
 
   nb::class_<StaticsOptions>(m, "StaticsOptions", "Options of the Newton statics solver.")
       .def(nb::init<>())

@@ -12,15 +12,16 @@ import numpy as np
 
 from . import control, export, robots
 from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
-from .statics import Material, StaticsOptions, STANDARD_GRAVITY, default_anchor_stiffness
+from .statics import Material, StaticsOptions, STANDARD_GRAVITY
 
-__all__ = ["Scene", "yumi_bar", "yumi_frame", "place_mesh", "grip_stiffness"]
+__all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "place_mesh", "grip_stiffness"]
 
 
 def grip_stiffness(mesh: TetMesh, material: Material) -> float:
-    """K = 10 E h (N/m), as for anchors: a gripped node stays within ~1 um of its gripper under
-    the object's weight while Newton's matrix stays well conditioned."""
-    return default_anchor_stiffness(mesh, material)
+    """K = 30 E h (N/m), h the mean edge length: a gripped node stays within 2 um of its gripper
+    under the bar's weight and within 0.04 mm while the bar is bent into a strong S (Fig. 5),
+    while Newton's matrix stays well conditioned (a node's own stiffness is about E h)."""
+    return 30.0 * material.youngs_modulus * mesh.mean_edge_length
 
 
 def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
@@ -30,6 +31,35 @@ def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
         raise ValueError("rotation must be a proper 3 x 3 rotation matrix")
     X = mesh.rest_positions @ R.T + np.asarray(translation, dtype=np.float64)
     return TetMesh(np.ascontiguousarray(X), mesh.tets)
+
+
+@dataclass
+class ValidationReport:
+    """What a solved scene looks like physically (SI units)."""
+
+    residual_force: float          #: largest net nodal force (N)
+    weight: float                  #: the object's weight (N), the scale of residual_force
+    max_grip_distance: float       #: largest distance of a gripped node from its gripper point (m)
+    mean_grip_distance: float
+    min_joint_limit_margin: float  #: smallest distance of a joint to a limit (rad; < 0 outside)
+    joint_limit_margins: np.ndarray
+    min_collision_distance: float  #: smallest signed sphere-pair distance (m; < 0 overlapping)
+    closest_links: tuple
+    min_volume_ratio: float        #: smallest element J (> 0: nothing inverted)
+    statics_status: str
+
+    @property
+    def ok(self) -> bool:
+        """Equilibrium within 1e-6 of the weight, grips within 0.1 mm, limits and collisions respected."""
+        return (self.residual_force <= 1e-6 * self.weight and self.max_grip_distance < 1e-4
+                and self.min_joint_limit_margin >= 0 and self.min_collision_distance > 0 and self.min_volume_ratio > 0)
+
+    def __str__(self) -> str:
+        return (f"residual force {self.residual_force:.2e} N ({self.residual_force / self.weight:.1e} of the weight), "
+                f"grip distance max {self.max_grip_distance * 1e3:.4f} mm, joint-limit margin "
+                f"{np.degrees(self.min_joint_limit_margin):.1f} deg, collision clearance "
+                f"{self.min_collision_distance * 1e3:.1f} mm ({self.closest_links[0]} / {self.closest_links[1]}), "
+                f"min J {self.min_volume_ratio:.3f}, statics {self.statics_status}")
 
 
 @dataclass
@@ -104,6 +134,34 @@ class Scene:
         """Index of the node nearest to a world point at the current state."""
         d = np.linalg.norm(self.positions - np.asarray(point, dtype=np.float64), axis=1)
         return int(np.argmin(d))
+
+    def validate(self) -> "ValidationReport":
+        """Physics check of the current state: residual force, gripper-to-node distances, joint-limit
+        and collision margins (see :class:`ValidationReport`)."""
+        core = self.core
+        x = self.positions
+        forces = -core.problem.gradient(x)
+        gripped = np.asarray(core.grip_nodes)
+        grip_gap = np.linalg.norm(x[gripped] - np.asarray(core.grip_targets), axis=1)
+        theta = core.theta
+        limit_margin = np.minimum(theta - self.robot.lower_limits, self.robot.upper_limits - theta)
+        if self.robot.collision is not None:
+            d, a, b = self.robot.closest_pair(theta)
+        else:
+            d, a, b = float("inf"), "", ""
+        weight = float(self.material.density * self.mesh.total_volume * np.linalg.norm(self.gravity))
+        return ValidationReport(
+            residual_force=float(np.max(np.linalg.norm(forces, axis=1))),
+            weight=weight,
+            max_grip_distance=float(np.max(grip_gap)),
+            mean_grip_distance=float(np.mean(grip_gap)),
+            min_joint_limit_margin=float(np.min(limit_margin)),
+            joint_limit_margins=limit_margin,
+            min_collision_distance=float(d),
+            closest_links=(a, b),
+            min_volume_ratio=float(np.min(core.volume_ratios())),
+            statics_status=core.last_summary.status.name if core.solved else "NOT_SOLVED",
+        )
 
     def export(self, path, objective: control.Objective | None = None, **extra) -> None:
         """Write the current state (.npz with the statics keys plus theta, joint_names, target_nodes,

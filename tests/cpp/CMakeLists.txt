@@ -21,7 +21,8 @@ add_executable(pliant_tests
   solvers/test_statics_physics.cpp
   kinematics/test_urdf_loader.cpp
   kinematics/test_kinematics.cpp
-  kinematics/test_collision_model.cpp)
+  kinematics/test_collision_model.cpp
+  control/test_control_terms.cpp)
 target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)
 target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}"

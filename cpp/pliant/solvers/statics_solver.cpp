@@ -16,6 +16,7 @@ const char* to_string(StaticsStatus s) {
     case StaticsStatus::LINE_SEARCH_FAILED: return "LINE_SEARCH_FAILED";
     case StaticsStatus::LINEAR_SOLVE_FAILED: return "LINEAR_SOLVE_FAILED";
     case StaticsStatus::INVALID_START: return "INVALID_START";
+    case StaticsStatus::UNSTABLE: return "UNSTABLE";
   }
   return "UNKNOWN";
 }
@@ -222,6 +223,19 @@ StaticsSummary StaticsSolver::solve() {
     factor_current_ = true;
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
+      if (!factor_exact_) {
+        // balanced forces, but is it a minimum? Only if the exact Hessian is positive definite
+        ScopedTimer t(s.factorization_seconds);
+        problem_->assemble_hessian(x, false);
+        apply_fixed_to_matrix();
+        ++s.factorizations;
+        factor_exact_ = linear_->factorize(problem_->assembler().matrix());
+        factor_current_ = factor_exact_;
+        if (!factor_exact_) {
+          s.status = StaticsStatus::UNSTABLE;
+          s.message = "the forces balance, but the exact Hessian is not positive definite there: an unstable equilibrium";
+        }
+      }
       break;
     }
     if (it >= options_.max_iterations) {

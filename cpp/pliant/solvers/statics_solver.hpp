@@ -41,6 +41,8 @@ enum class StaticsStatus {
   LINE_SEARCH_FAILED,   ///< no admissible step decreased the energy
   LINEAR_SOLVE_FAILED,  ///< the Hessian could not be factorized even regularised (e.g. unconstrained rigid motion)
   INVALID_START,        ///< the start state is not admissible (inverted element, NaN, wrong size)
+  UNSTABLE,             ///< forces balance, but the exact Hessian there is not positive definite
+                        ///< (a saddle: an unstable equilibrium, e.g. past buckling); positions kept
 };
 
 /// Name of a status ("CONVERGED", ...).
