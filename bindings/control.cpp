@@ -1,6 +1,7 @@
 #include "common.hpp"
 
 #include <pliant/control/centerline_target.hpp>
+#include <pliant/control/interactive_controller.hpp>
 #include <pliant/control/collision_barrier.hpp>
 #include <pliant/control/joint_limit_barrier.hpp>
 #include <pliant/control/node_targets.hpp>
@@ -269,6 +270,47 @@ void bind_control(nb::module_& m) {
       },
       "scene"_a, "objective"_a, "theta_start"_a, "options"_a = OptimizerOptions{},
       "Minimise O(x(theta), theta) from theta_start; returns an OptimizationResult.");
+  nb::class_<ControllerOptions>(m, "ControllerOptions")
+      .def(nb::init<>())
+      .def_rw("optimizer", &ControllerOptions::optimizer)
+      .def_rw("smoothness_weight", &ControllerOptions::smoothness_weight)
+      .def_rw("idle_wait", &ControllerOptions::idle_wait, "seconds")
+      .def_rw("history_limit", &ControllerOptions::history_limit);
+
+  nb::class_<ControllerState>(m, "ControllerState")
+      .def_ro("theta", &ControllerState::theta)
+      .def_prop_ro("x", [](const ControllerState& s) { return to_positions(s.x); }, "(n, 3) m")
+      .def_ro("error", &ControllerState::error, "mean target error (m)")
+      .def_ro("objective", &ControllerState::objective)
+      .def_ro("iterations", &ControllerState::iterations)
+      .def_ro("statics_solves", &ControllerState::statics_solves)
+      .def_ro("time", &ControllerState::time)
+      .def_ro("converged", &ControllerState::converged)
+      .def_ro("target_version", &ControllerState::target_version);
+
+  nb::class_<InteractiveController>(m, "InteractiveController",
+                                    "Optimizer iterations in a background C++ thread while targets change.")
+      .def("__init__",
+           [](InteractiveController* self, std::shared_ptr<ShapeScene> scene,
+              std::vector<std::shared_ptr<ObjectiveTerm>> terms, std::shared_ptr<CenterlineTarget> centerline,
+              const ControllerOptions& options) {
+             new (self) InteractiveController(std::move(scene), std::move(terms), std::move(centerline), options);
+           },
+           "scene"_a, "extra_terms"_a, "centerline"_a.none(), "options"_a)
+      .def("start", &InteractiveController::start)
+      .def("stop", &InteractiveController::stop, nb::call_guard<nb::gil_scoped_release>())
+      .def_prop_ro("running", &InteractiveController::running)
+      .def("set_target", &InteractiveController::set_target, "node"_a, "target"_a)
+      .def("set_targets", &InteractiveController::set_targets, "nodes"_a, "targets"_a)
+      .def("remove_target", &InteractiveController::remove_target, "node"_a)
+      .def("clear_targets", &InteractiveController::clear_targets)
+      .def("set_centerline", &InteractiveController::set_centerline, "curve"_a)
+      .def("state", &InteractiveController::state)
+      .def("history", &InteractiveController::history)
+      .def("wait_converged", &InteractiveController::wait_converged, "timeout"_a,
+           nb::call_guard<nb::gil_scoped_release>())
+      .def("last_error", &InteractiveController::last_error);
+
   m.def(
       "reduced_value_and_gradient",
       [](ShapeScene& scene, const Objective& objective, ConstRef<VecX> theta) {

@@ -31,7 +31,7 @@ METHODS = ("lbfgs", "bfgs", "gauss_newton", "ipopt")
 __all__ = [
     "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier",
     "Smoothness", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
-    "OptimizationResult", "minimize", "make_options", "METHODS",
+    "OptimizationResult", "minimize", "make_options", "METHODS", "Controller",
 ]
 
 
@@ -55,3 +55,88 @@ def minimize(scene, objective: Objective, theta_start=None, method: str = "lbfgs
     if theta.shape != core.theta.shape or not np.all(np.isfinite(theta)):
         raise ValueError(f"theta_start must be {core.theta.size} finite joint angles (rad)")
     return _ctl.minimize(core, objective, theta, make_options(method, **options))
+
+
+class Controller:
+    """Interactive shape control: optimizer iterations run continuously in a background C++
+    thread (the GIL released) while targets are added, moved or cleared from Python, from any
+    thread, at any moment. The latest state (theta within the joint limits, x, error) and the
+    history are readable at any time::
+
+        ctl = pliant.control.Controller(scene)          # node targets + barriers
+        with ctl:                                       # start() ... stop()
+            ctl.set_target(node, [0.45, 0.05, 0.40])
+            ctl.wait_converged(2.0)
+            theta = ctl.state.theta                     # e.g. streamer.set_target(theta)
+
+    ``centerline=True`` adds a centre-line term (bars); ``terms`` adds further objective terms.
+    The scene must not be solved by anyone else while the controller runs.
+    """
+
+    def __init__(self, scene, method: str = "gauss_newton", centerline: bool = False, terms=(),
+                 joint_limits: bool = True, collisions: bool = True, smoothness_weight: float = 0.0,
+                 idle_wait: float = 0.02, **optimizer_options) -> None:
+        self.scene = scene
+        extra = list(terms)
+        if joint_limits:
+            extra.append(scene.joint_limit_barrier())
+        if collisions and scene.robot.collision is not None:
+            extra.append(scene.collision_barrier())
+        self.centerline = scene.centerline_target() if centerline else None
+        opts = _ctl.ControllerOptions()
+        opts.optimizer = make_options(method, **optimizer_options)
+        opts.smoothness_weight = float(smoothness_weight)
+        opts.idle_wait = float(idle_wait)
+        self._core = _ctl.InteractiveController(scene.core, extra, self.centerline, opts)
+
+    def start(self) -> "Controller":
+        self._core.start()
+        return self
+
+    def stop(self) -> None:
+        self._core.stop()
+        err = self._core.last_error()
+        if err:
+            raise RuntimeError(f"the controller thread stopped: {err}")
+
+    def __enter__(self) -> "Controller":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._core.running
+
+    def set_target(self, node: int, target) -> None:
+        """Add or move the target of one node (m)."""
+        self._core.set_target(int(node), np.asarray(target, dtype=np.float64).reshape(3))
+
+    def set_targets(self, nodes, targets) -> None:
+        self._core.set_targets(np.asarray(nodes, dtype=np.int64).reshape(-1),
+                               np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 3))
+
+    def remove_target(self, node: int) -> bool:
+        return self._core.remove_target(int(node))
+
+    def clear_targets(self) -> None:
+        self._core.clear_targets()
+
+    def set_centerline(self, curve) -> None:
+        """Set the centre-line curve ((p, 3) points, m); an empty array clears it."""
+        self._core.set_centerline(np.ascontiguousarray(curve, dtype=np.float64).reshape(-1, 3))
+
+    @property
+    def state(self):
+        """The latest published ControllerState (theta, x, error, iterations, converged, ...)."""
+        return self._core.state()
+
+    def history(self) -> np.ndarray:
+        """(k, 3) array of (time s, mean error m, objective) per iteration since start()."""
+        h = self._core.history()
+        return np.array([(e.time, e.error, e.objective) for e in h]).reshape(-1, 3)
+
+    def wait_converged(self, timeout: float) -> bool:
+        """Block until the current targets are converged (True) or timeout seconds passed."""
+        return self._core.wait_converged(float(timeout))

@@ -11,4 +11,5 @@ target_sources(pliant_core PRIVATE
   user_term.hpp
   reduced_problem.hpp reduced_problem.cpp
   optimizer.hpp optimizer.cpp
-  ipopt_optimizer.hpp ipopt_optimizer.cpp)
+  ipopt_optimizer.hpp ipopt_optimizer.cpp
+  interactive_controller.hpp interactive_controller.cpp)
