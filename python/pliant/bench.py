@@ -37,7 +37,7 @@ COLUMNS = [
 
 
 def add_arguments(p) -> None:
-    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics"],
+    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics", "control"],
                    help="which benchmarks to run (default: all)")
     p.add_argument("--csv", metavar="PATH", help="also write the table as CSV")
     p.add_argument("--quick", action="store_true", help="skip the largest case (for smoke tests)")
@@ -230,15 +230,21 @@ def main(args) -> int:
     if getattr(args, "case", None) is not None:
         print(json.dumps(_statics_case(args.case, args.repeats)))
         return 0
-    suites = ["statics", "kinematics"] if args.suite == "all" else [args.suite]
+    suites = ["statics", "kinematics", "control"] if args.suite == "all" else [args.suite]
     for suite in suites:
         if suite == "statics":
             sizes = STATICS_SIZES[:-1] if args.quick else STATICS_SIZES
             print(f"pliant bench statics ({'quick' if args.quick else 'full'}; median of {args.repeats})", flush=True)
             rows, columns = run_statics(sizes, args.repeats), COLUMNS
-        else:
+        elif suite == "kinematics":
             print("pliant bench kinematics (median microseconds per call)", flush=True)
             rows, columns = run_kinematics(1 if args.quick else 5), KINEMATICS_COLUMNS
+        else:
+            from . import bench_control
+
+            print("pliant bench control (shape control; see pliant.bench_control for the cases)", flush=True)
+            rows = bench_control.run(args.quick) + bench_control.run_scaling(args.quick)
+            columns = bench_control.COLUMNS
         for r in rows:
             r["suite"] = suite
         print_table(rows, columns)

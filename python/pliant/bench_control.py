@@ -1,0 +1,136 @@
+"""``pliant bench control``: the shape-control benchmark cases (keep them the same across versions).
+
+- sensitivity: dx/dtheta on the default bar by the analytic sensitivity vs central differences.
+- fig5: the straight bar from theta0 to an S-shaped centre-line target (vertical S, 25 mm
+  amplitude): time until the mean error is within 1% of its final value, per optimizer.
+- fig4: the frame with four node targets (their equilibrium positions at a known configuration
+  theta0 + 0.15 rad perturbation), same columns.
+- retarget: after converging on fig5, the curve moved 2 cm up; time to reconverge.
+- scaling: the fig5 case on bars of 1.5k, 12k and 93k tets (Gauss-Newton): time per iteration,
+  to 1% of the final error, and the peak memory of a process running only that case.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from . import control, scenes
+from .mesh import make_bar
+
+S_AMPLITUDE = 0.025
+METHODS = ("gauss_newton", "lbfgs", "bfgs", "ipopt")
+
+
+def s_curve(centre: control.CenterlineTarget, lift: float = 0.0) -> np.ndarray:
+    rest = centre.rest_centers
+    s = np.linspace(0.0, 1.0, 100)
+    curve = rest[0] + np.outer(s, rest[-1] - rest[0])
+    curve[:, 2] += S_AMPLITUDE * np.sin(2 * np.pi * s) + lift
+    return curve
+
+
+def time_to_1_percent(result) -> float:
+    """Seconds until the mean error first came within 1% of its final value (m)."""
+    final = result.history[-1].error
+    for h in result.history:
+        if h.error <= final * 1.01 + 1e-12:
+            return h.time
+    return result.history[-1].time
+
+
+def _row(case, method, r, extra=None):
+    row = {"case": case, "method": method, "time_to_1pct_ms": time_to_1_percent(r) * 1e3,
+           "total_ms": r.wall_time * 1e3, "iterations": r.iterations, "statics_solves": r.statics_solves,
+           "final_error_mm": r.mean_error_mm, "status": r.status.name}
+    row.update(extra or {})
+    return row
+
+
+def fig5_case(scene, method, max_iterations=200):
+    scene.solve(scene.theta0)
+    centre = scene.centerline_target()
+    centre.set_curve(s_curve(centre))
+    obj = scene.objective(centre)
+    return control.minimize(scene, obj, scene.theta0, method=method, max_iterations=max_iterations), centre, obj
+
+
+def run(quick: bool = False) -> list[dict]:
+    rows = []
+    bar = scenes.yumi_bar()
+    # sensitivity vs finite differences
+    bar.solve(bar.theta0)
+    bar.sensitivity()
+    t = []
+    for _ in range(5 if not quick else 2):
+        bar.solve(bar.theta0 + 1e-9 * len(t))  # a fresh state: the factorization is reused, as in the optimizer
+        t0 = time.perf_counter()
+        S = bar.sensitivity()
+        t.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    F = bar.core.finite_difference_sensitivity(1e-6)
+    t_fd = time.perf_counter() - t0
+    err = float(np.max(np.linalg.norm(S - F, axis=0) / np.linalg.norm(F, axis=0)))
+    rows.append({"case": "sensitivity dx/dtheta (1458 tets)", "method": "analytic vs central FD",
+                 "time_to_1pct_ms": float(np.median(t)) * 1e3, "total_ms": t_fd * 1e3, "iterations": "",
+                 "statics_solves": 28, "final_error_mm": "", "status": f"speed-up {t_fd / np.median(t):.0f}x, "
+                 f"max column rel. difference {err:.1e}"})
+    # fig 5 per optimizer
+    methods = METHODS if not quick else ("gauss_newton",)
+    for m in methods:
+        r, centre, obj = fig5_case(bar, m)
+        rows.append(_row("fig5 S-curve (bar)", m, r))
+        if m == "gauss_newton":
+            centre.set_curve(s_curve(centre, lift=0.02))
+            r2 = control.minimize(bar, obj, method=m, max_iterations=200)
+            rows.append(_row("retarget +2 cm (bar)", m, r2))
+    # fig 4 frame, four node targets
+    frame = scenes.yumi_frame()
+    theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
+    frame.solve(theta_true)
+    X = frame.positions.copy()
+    corners = [frame.nearest_node(p) for p in
+               (X.mean(axis=0) + d for d in ([0.165, 0.165, 0], [0.165, -0.165, 0], [-0.165, 0.165, 0], [-0.165, -0.165, 0]))]
+    for m in methods:
+        frame.solve(frame.theta0)
+        obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
+        r = control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200)
+        rows.append(_row("fig4 frame, 4 node targets", m, r))
+    return rows
+
+
+def scaling_case(cells: int) -> dict:
+    scene = scenes.yumi_bar(mesh=make_bar(cells))
+    r, _, _ = fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)
+    per_it = r.wall_time / max(1, r.iterations)
+    return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r,
+                {"ms_per_iteration": per_it * 1e3,
+                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0})
+
+
+def run_scaling(quick: bool = False) -> list[dict]:
+    rows = []
+    for cells in ((3, 6) if quick else (3, 6, 12)):
+        out = subprocess.run([sys.executable, "-m", "pliant.bench_control", str(cells)], capture_output=True,
+                             text=True, check=False)
+        if out.returncode != 0:
+            raise RuntimeError(f"scaling case {cells} failed:\n{out.stderr.strip()}")
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(f"  done: scaling {cells}x{cells}", file=sys.stderr, flush=True)
+    return rows
+
+
+COLUMNS = [
+    ("case", "case", "{}"), ("method", "method", "{}"), ("time_to_1pct_ms", "to 1% ms", "{:.1f}"),
+    ("total_ms", "total ms", "{:.1f}"), ("iterations", "iters", "{}"), ("statics_solves", "statics", "{}"),
+    ("final_error_mm", "final error mm", "{:.4f}"), ("ms_per_iteration", "ms/iter", "{:.1f}"),
+    ("peak_rss_mb", "peak RSS MB", "{:.0f}"), ("status", "status", "{}"),
+]
+
+if __name__ == "__main__":
+    print(json.dumps(scaling_case(int(sys.argv[1]))))
