@@ -52,6 +52,27 @@ def _anchor_arrays(body):
     return np.concatenate(nodes), np.concatenate(targets).reshape(-1, 3), stiffness
 
 
+def _statics_arrays(mesh, material, gravity, x, anchor_nodes, anchor_targets, anchor_stiffness, fixed_nodes,
+                    status: str, residual: float) -> dict:
+    """The documented statics keys of an .npz export."""
+    return dict(
+        format_version=np.int64(NPZ_FORMAT_VERSION),
+        rest_positions=mesh.rest_positions,
+        positions=np.asarray(x),
+        tets=mesh.tets,
+        youngs_modulus=np.float64(material.youngs_modulus),
+        poisson_ratio=np.float64(material.poisson_ratio),
+        density=np.float64(material.density),
+        gravity=np.asarray(gravity, dtype=np.float64),
+        anchor_nodes=np.asarray(anchor_nodes, dtype=np.int64),
+        anchor_targets=np.asarray(anchor_targets, dtype=np.float64).reshape(-1, 3),
+        anchor_stiffness=anchor_stiffness,
+        fixed_nodes=np.asarray(fixed_nodes, dtype=np.int64),
+        status=np.str_(status),
+        residual=np.float64(residual),
+    )
+
+
 def export_state(path: str | PathLike, body, **extra) -> None:
     """Write ``body`` (an :class:`~pliant.statics.ElasticBody` or anything with the same
     attributes) to ``path``; the suffix picks ``.npz`` or ``.vtu``. ``extra`` arrays are added
@@ -62,24 +83,11 @@ def export_state(path: str | PathLike, body, **extra) -> None:
     nodes, targets, stiffness = _anchor_arrays(body)
     summary = body.last_summary
     if suffix == ".npz":
-        np.savez(
-            path,
-            format_version=np.int64(NPZ_FORMAT_VERSION),
-            rest_positions=body.mesh.rest_positions,
-            positions=x,
-            tets=body.mesh.tets,
-            youngs_modulus=np.float64(body.material.youngs_modulus),
-            poisson_ratio=np.float64(body.material.poisson_ratio),
-            density=np.float64(body.material.density),
-            gravity=np.asarray(body.gravity, dtype=np.float64),
-            anchor_nodes=nodes,
-            anchor_targets=targets,
-            anchor_stiffness=stiffness,
-            fixed_nodes=np.asarray(body.solver.fixed_nodes, dtype=np.int64),
-            status=np.str_(summary.status.name if summary is not None else "NOT_SOLVED"),
-            residual=np.float64(summary.residual if summary is not None else np.nan),
-            **{k: np.asarray(v) for k, v in extra.items()},
-        )
+        arrays = _statics_arrays(body.mesh, body.material, body.gravity, x, nodes, targets, stiffness,
+                                 body.solver.fixed_nodes, summary.status.name if summary is not None else "NOT_SOLVED",
+                                 summary.residual if summary is not None else np.nan)
+        arrays.update({k: np.asarray(v) for k, v in extra.items()})
+        np.savez(path, **arrays)
     elif suffix == ".vtu":
         anchored = np.zeros(body.mesh.num_nodes, dtype=np.float64)
         anchored[nodes] = 1.0
@@ -131,21 +139,10 @@ def export_scene(path: str | PathLike, scene, objective=None, **extra) -> None:
     target_positions = np.concatenate(t_pos) if t_pos else np.zeros((0, 3))
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        arrays = dict(
-            format_version=np.int64(NPZ_FORMAT_VERSION),
-            rest_positions=scene.mesh.rest_positions,
-            positions=x,
-            tets=scene.mesh.tets,
-            youngs_modulus=np.float64(scene.material.youngs_modulus),
-            poisson_ratio=np.float64(scene.material.poisson_ratio),
-            density=np.float64(scene.material.density),
-            gravity=np.asarray(scene.gravity, dtype=np.float64),
-            anchor_nodes=gripped,
-            anchor_targets=np.asarray(core.grip_targets),
-            anchor_stiffness=np.float64(core.grip_stiffness),
-            fixed_nodes=np.asarray(core.solver.fixed_nodes, dtype=np.int64),
-            status=np.str_(core.last_summary.status.name if core.solved else "NOT_SOLVED"),
-            residual=np.float64(residual),
+        arrays = _statics_arrays(scene.mesh, scene.material, scene.gravity, x, gripped, core.grip_targets,
+                                 np.float64(core.grip_stiffness), core.solver.fixed_nodes,
+                                 core.last_summary.status.name if core.solved else "NOT_SOLVED", residual)
+        arrays.update(
             theta=np.asarray(core.theta),
             joint_names=np.array(scene.robot.joint_names),
             grip_names=np.array(core.grip_names()),

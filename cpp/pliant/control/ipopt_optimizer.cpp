@@ -269,12 +269,7 @@ OptimizationResult minimize_with_ipopt(ReducedProblem& problem, ConstRef<VecX> t
       from = at;
     }
   }
-  r.theta = problem.scene().theta();
-  r.x = problem.scene().positions();
-  r.objective = problem.value();
-  r.mean_error = problem.mean_error();
-  r.statics_solves = problem.scene().statics_solves() - solves0;
-  r.wall_time = clock.seconds();
+  fill_result(problem, solves0, clock.seconds(), r);
   return r;
 }
 

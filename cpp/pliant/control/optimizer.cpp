@@ -272,6 +272,15 @@ std::unique_ptr<ThetaOptimizer> make_theta_optimizer(const OptimizerOptions& opt
   throw_invalid("make_theta_optimizer: Ipopt runs through minimize(), not step by step");
 }
 
+void fill_result(ReducedProblem& problem, long solves_at_start, double wall_time, OptimizationResult& r) {
+  r.theta = problem.scene().theta();
+  r.x = problem.scene().positions();
+  r.objective = problem.value();
+  r.mean_error = problem.mean_error();
+  r.statics_solves = problem.scene().statics_solves() - solves_at_start;
+  r.wall_time = wall_time;
+}
+
 OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start, const OptimizerOptions& options) {
   std::string why;
   if (!options.is_valid(&why)) throw_invalid("OptimizerOptions: ", why);
@@ -286,12 +295,7 @@ OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start,
   auto finish = [&](OptimizerStatus status, const std::string& message) {
     r.status = status;
     r.message = message;
-    r.theta = problem.scene().theta();
-    r.x = problem.scene().positions();
-    r.objective = problem.value();
-    r.mean_error = problem.mean_error();
-    r.statics_solves = problem.scene().statics_solves() - solves0;
-    r.wall_time = clock.seconds();
+    fill_result(problem, solves0, clock.seconds(), r);
     return r;
   };
   if (!opt->start(problem, theta_start))

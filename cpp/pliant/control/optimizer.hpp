@@ -99,6 +99,9 @@ class ThetaOptimizer {
 /// Create an in-house optimizer (BFGS, LBFGS or GAUSS_NEWTON).
 std::unique_ptr<ThetaOptimizer> make_theta_optimizer(const OptimizerOptions& options);
 
+/// Fill r's state fields (theta, x, objective, error, statics solves, wall time) from the scene.
+void fill_result(ReducedProblem& problem, long solves_at_start, double wall_time, OptimizationResult& r);
+
 /// Minimise from theta_start to convergence with the chosen method (Ipopt included).
 OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start, const OptimizerOptions& options);
 

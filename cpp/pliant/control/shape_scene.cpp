@@ -58,7 +58,9 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta) {
   StaticsSummary s = solve_from_state(theta);
   // a large step can leave Newton's basin: retry from the state we started from by
   // continuation, moving theta in 2, 4, ... equal steps
-  for (int pieces = 2; !s.converged() && solved_ && pieces <= kMaxContinuationPieces; pieces *= 2) {
+  // (an UNSTABLE equilibrium is not a convergence failure: smaller steps would find it again)
+  for (int pieces = 2; !s.converged() && s.status != StaticsStatus::UNSTABLE && solved_ && pieces <= kMaxContinuationPieces;
+       pieces *= 2) {
     restore_state(theta_before, x_before);
     for (int k = 1; k <= pieces; ++k) {
       s = solve_from_state(theta_before + (theta - theta_before) * (static_cast<double>(k) / pieces));
