@@ -29,6 +29,6 @@ if(PLIANT_WITH_CHOLMOD)
   endif()
 endif()
 find_package(Threads REQUIRED)
-target_link_libraries(pliant_core PUBLIC Threads::Threads)
+target_link_libraries(pliant_core PUBLIC Threads::Threads ${CMAKE_DL_LIBS})
 
 add_subdirectory(pliant)

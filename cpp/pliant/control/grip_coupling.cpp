@@ -77,4 +77,15 @@ MatX GripCoupling::force_theta_jacobian() const {
   return D;
 }
 
+VecX GripCoupling::force_theta_jacobian_transpose_times(const VecX& lambda) const {
+  VecX out = VecX::Zero(robot_->nq());
+  Mat3X J(3, robot_->nq());
+  for (const auto& g : grips_)
+    for (Index k = 0; k < g.nodes.size(); ++k) {
+      point_jacobian(*robot_, data_, g.link, g.local.row(k).transpose(), J);
+      out.noalias() += stiffness_ * (J.transpose() * lambda.segment<3>(3 * g.nodes[k]));
+    }
+  return out;
+}
+
 }  // namespace pliant

@@ -44,6 +44,8 @@ class GripCoupling {
   /// dF/dtheta (3n x nq): rows of gripped node i are K J_i(theta), J_i the point Jacobian of l_i.
   /// @pre set_theta.
   MatX force_theta_jacobian() const;
+  /// (dF/dtheta)^T lambda for a 3n vector lambda, without forming dF/dtheta: sum_i K J_i^T lambda_i.
+  VecX force_theta_jacobian_transpose_times(const VecX& lambda) const;
   /// The current spring targets T_e(theta) l_i of all gripped nodes (k x 3), in springs() order.
   const MatX3& targets() const { return targets_; }
   /// All gripped nodes in springs() order.

@@ -213,12 +213,15 @@ class LevenbergMarquardt final : public ThetaOptimizer {
  public:
   explicit LevenbergMarquardt(const OptimizerOptions& o) : ThetaOptimizer(o) {}
   OptimizerMethod method() const override { return OptimizerMethod::GAUSS_NEWTON; }
-  void reset_memory() override { mu_ = -1.0; }
+  void reset_memory() override {
+    mu_ = -1.0;
+    nu_ = 2.0;
+  }
   OptimizerStatus step(ReducedProblem& problem) override {
     const MatX J = problem.residual_jacobian();
     MatX H = J.transpose() * J + problem.theta_hessian();
     const Index n = theta_.size();
-    if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().mean(), 1e-12);
+    if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().maxCoeff(), 1e-12);
     const double f_old = f_;
     const VecX theta_old = theta_;
     for (int attempt = 0; attempt < options_.max_line_search_steps; ++attempt) {
@@ -227,7 +230,8 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       VecX p = -A.ldlt().solve(g_);
       const double longest = p.cwiseAbs().maxCoeff();
       if (!std::isfinite(longest)) {
-        mu_ *= 10;
+        mu_ *= nu_;
+        nu_ *= 2.0;
         continue;
       }
       if (longest > options_.max_step) p *= options_.max_step / longest;
@@ -242,12 +246,15 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       if (problem.evaluate(trial, &f, &g) && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
         accept(problem, f, g);
-        mu_ *= rho > 0.75 ? 0.3 : (rho < 0.25 ? 2.0 : 1.0);
+        // Nielsen's damping update: shrink mu smoothly with the gain ratio
+        mu_ *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
         mu_ = std::max(mu_, 1e-15 * std::max(H.diagonal().mean(), 1e-12));
+        nu_ = 2.0;
         (void)n;
         return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
       }
-      mu_ *= 10.0;
+      mu_ *= nu_;
+      nu_ *= 2.0;
     }
     (void)theta_old;
     return_to_current(problem);
@@ -256,6 +263,7 @@ class LevenbergMarquardt final : public ThetaOptimizer {
 
  private:
   double mu_ = -1.0;
+  double nu_ = 2.0;
 };
 
 }  // namespace

@@ -117,7 +117,7 @@ VecX ShapeScene::adjoint(ConstRef<VecX> g) {
   if (!solver_->factorize_exact_hessian())
     throw std::runtime_error("ShapeScene.adjoint: the Hessian at the solution is not positive definite");
   const VecX lambda = solver_->solve_with_hessian(g).col(0);
-  return grips_.force_theta_jacobian().transpose() * lambda;
+  return grips_.force_theta_jacobian_transpose_times(lambda);
 }
 
 MatX ShapeScene::finite_difference_sensitivity(double h) {

@@ -8,6 +8,9 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+#include <dlfcn.h>
+
+#include <cstdlib>
 
 namespace pliant {
 namespace {
@@ -36,9 +39,28 @@ class SerialOpenMpScope {
   int saved_ = 0;
 };
 
+// The BLAS under CHOLMOD may be a threaded OpenBLAS, whose idle threads spin (sched_yield)
+// between the many small dense updates of a supernodal factorization: on 2 cores that cost
+// more than it gained. Use one BLAS thread unless PLIANT_BLAS_THREADS says otherwise. Only the
+// system OpenBLAS is affected (numpy's bundled copy has its own symbols).
+void limit_blas_threads() {
+  static const bool done = [] {
+    using SetThreads = void (*)(int);
+    auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+    if (set != nullptr) {
+      const char* env = std::getenv("PLIANT_BLAS_THREADS");
+      const int n = env != nullptr ? std::max(1, std::atoi(env)) : 1;
+      set(n);
+    }
+    return true;
+  }();
+  (void)done;
+}
+
 }  // namespace
 
 CholmodSolver::CholmodSolver(Mode mode) : mode_(mode) {
+  limit_blas_threads();
   cholmod_start(&common_);
   common_.print = 0;  // statuses are reported through our Summary, not stdout
   common_.error_handler = nullptr;
