@@ -221,7 +221,7 @@ class LevenbergMarquardt final : public ThetaOptimizer {
     const MatX J = problem.residual_jacobian();
     MatX H = J.transpose() * J + problem.theta_hessian();
     const Index n = theta_.size();
-    if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().maxCoeff(), 1e-12);
+    if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().mean(), 1e-12);
     const double f_old = f_;
     const VecX theta_old = theta_;
     for (int attempt = 0; attempt < options_.max_line_search_steps; ++attempt) {
