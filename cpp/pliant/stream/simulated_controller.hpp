@@ -1,0 +1,154 @@
+#pragma once
+/// @file
+/// A simulated YuMi controller: the controller side of EGM for both arms, for tests, benchmarks
+/// and trying things out without hardware.
+///
+/// Every cycle (4 ms by default) and per arm it (1) reads the EgmSensor replies queued since the
+/// last cycle into a FIFO, (2) consumes the next reference from it, as a real controller does
+/// (none queued = a missed cycle: the last reference is kept), (3) moves its joints toward the
+/// reference with a first-order lag, within ABB's joint position and velocity limits, and (4)
+/// sends an EgmRobot with header, feedback, planned, motor/MCI/RAPID states, convergence flag and
+/// utilization rate. Faults can be injected: loss, delay spikes, duplication and reordering of
+/// EgmRobot messages, loss of replies, and a controller restart (seqno back to 0).
+///
+/// It also checks what it receives: references outside the hard limits or not finite are
+/// counted, and a MotionMonitor over the references' header.tm (the streamer's controller-time
+/// stamp) records the largest velocity and acceleration they imply.
+
+#include <pliant/stream/egm_codec.hpp>
+#include <pliant/stream/trajectory_generator.hpp>
+#include <pliant/stream/udp_socket.hpp>
+#include <pliant/stream/yumi_joints.hpp>
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+namespace pliant {
+
+/// Faults injected by the simulated controller (probabilities per message, in [0, 1]).
+struct SimFaults {
+  double loss = 0;               ///< an EgmRobot is not sent
+  double reply_loss = 0;         ///< a received EgmSensor is ignored
+  double delay_probability = 0;  ///< an EgmRobot is held back by `delay`; later ones queue behind it
+  double delay = 0.02;           ///< s
+  double duplicate = 0;          ///< an EgmRobot is sent twice
+  double reorder = 0;            ///< an EgmRobot is sent after the next one
+  /// @throws std::invalid_argument naming the field
+  void validate() const;
+};
+
+/// One simulated arm.
+struct SimArmConfig {
+  std::uint16_t port = 0;            ///< local port it sends from (0 = ephemeral)
+  std::uint16_t sensor_port = 6511;  ///< the streamer's port for this arm
+  std::array<double, kArmJoints> initial{};  ///< rad, chain order
+};
+
+struct SimConfig {
+  std::string bind_address = "127.0.0.1";    ///< local address of both arms' sockets
+  std::string sensor_address = "127.0.0.1";  ///< where the streamer runs
+  SimArmConfig left, right;
+  bool enable_left = true;
+  bool enable_right = true;
+  double cycle_time = 0.004;     ///< s
+  double time_constant = 0.02;   ///< s, first-order lag of the joints toward the reference
+  std::uint64_t seed = 1;        ///< of the fault injection
+  SimFaults faults;
+
+  /// Ports 6511/6512 to the streamer on 127.0.0.1, both arms at ABB's home pose.
+  static SimConfig defaults();
+  /// @throws std::invalid_argument naming the field
+  void validate() const;
+};
+
+/// Status of one simulated arm (counters since construction unless noted).
+struct SimArmStatus {
+  bool enabled = false;
+  std::array<double, kArmJoints> joints{};     ///< rad, chain order, simulated measured position
+  std::array<double, kArmJoints> reference{};  ///< rad, the reference in use
+  std::uint32_t seqno = 0;    ///< next EgmRobot seqno
+  bool sensor_active = false;  ///< a reference was consumed in this controller session
+  std::uint64_t ticks = 0;
+  std::uint64_t sent = 0;           ///< EgmRobot datagrams sent (duplicates included)
+  std::uint64_t dropped = 0;        ///< EgmRobot lost by the loss fault
+  std::uint64_t delayed = 0;        ///< EgmRobot held back by the delay fault
+  std::uint64_t duplicated = 0;
+  std::uint64_t reordered = 0;
+  std::uint64_t received = 0;       ///< valid EgmSensor references queued
+  std::uint64_t reply_dropped = 0;  ///< EgmSensor ignored by the reply-loss fault
+  std::uint64_t consumed = 0;       ///< references taken from the FIFO (one per cycle at most)
+  std::uint64_t missed_cycles = 0;  ///< cycles of an active session with no new reference
+  std::uint64_t foreign = 0;        ///< datagrams not from the streamer's address and port
+  std::uint64_t malformed = 0;      ///< not a decodable EgmSensor
+  std::uint64_t bad_references = 0; ///< decodable, but not 6 + 1 finite planned joints
+  std::uint64_t limit_violations = 0;  ///< references outside the YuMi hard limits
+  std::uint64_t queue_overflow = 0;    ///< references dropped because the FIFO was full
+  int max_queue_depth = 0;             ///< most references queued at once
+  std::uint64_t restarts = 0;          ///< controller restarts performed
+  std::uint64_t sensor_sessions = 0;   ///< reply seqno restarts seen (streamer sessions)
+  /// MotionMonitor over the received references (reset at each streamer session).
+  std::array<double, kArmJoints> max_velocity{};      ///< rad/s, largest over all sessions
+  std::array<double, kArmJoints> max_acceleration{};  ///< rad/s^2, largest over all sessions
+  long monitor_samples = 0;
+};
+
+struct SimStatus {
+  SimArmStatus arms[2];
+  std::uint64_t ticks = 0;
+  std::uint64_t late_ticks = 0;  ///< cycles that started more than half a cycle late
+  double max_lateness = 0;       ///< s
+  double cpu_seconds = 0;        ///< CPU time of the simulator thread
+};
+
+class SimulatedController {
+ public:
+  /// Validates and binds both arms' sockets. @throws std::invalid_argument for a bad
+  /// configuration, std::runtime_error when a socket cannot be bound.
+  explicit SimulatedController(const SimConfig& config);
+  ~SimulatedController();
+  SimulatedController(const SimulatedController&) = delete;
+  SimulatedController& operator=(const SimulatedController&) = delete;
+
+  /// The local port of an arm's socket (the controller address the streamer must accept).
+  std::uint16_t port(Arm arm) const;
+  /// Where to send an arm's EgmRobot. @throws std::logic_error while running
+  void set_sensor_port(Arm arm, std::uint16_t port);
+
+  /// Start the cycle thread (sessions begin with seqno 0).
+  void start();
+  void stop() noexcept;
+  bool running() const noexcept { return running_.load(); }
+
+  /// Change the faults (takes effect at the next cycle). @throws std::invalid_argument
+  void set_faults(const SimFaults& faults);
+  /// Restart an arm's controller: silent for pause seconds, then seqno 0 and a new session,
+  /// holding the current joints.
+  void restart(Arm arm, double pause = 0.0);
+
+  SimStatus status() const;
+  const SimConfig& config() const noexcept { return config_; }
+
+ private:
+  struct ArmState;
+  void run() noexcept;
+  void tick(ArmState& a, std::int64_t now) noexcept;
+
+  SimConfig config_;
+  std::unique_ptr<ArmState> arms_[2];
+  std::thread thread_;
+  std::atomic<bool> running_{false}, stop_requested_{false};
+  mutable std::mutex mutex_;  // guards status_, faults_, restart requests
+  SimStatus status_;
+  SimFaults faults_;
+  SimFaults active_faults_;  // the cycle thread's copy
+  double restart_pause_[2] = {-1.0, -1.0};
+  struct Random;
+  std::unique_ptr<Random> random_;
+};
+
+}  // namespace pliant

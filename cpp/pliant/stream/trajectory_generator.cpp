@@ -1,0 +1,149 @@
+#include <pliant/stream/trajectory_generator.hpp>
+
+#include <pliant/common/errors.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace pliant {
+
+MotionLimits MotionLimits::yumi(double velocity_scale, double ramp_time) {
+  if (!(velocity_scale > 0.0 && velocity_scale <= 1.0))
+    throw_invalid("velocity_scale must be in (0, 1], got ", velocity_scale);
+  if (!(ramp_time > 0.0 && std::isfinite(ramp_time)))
+    throw_invalid("ramp_time must be a positive number of seconds, got ", ramp_time);
+  const ArmLimits& y = yumi_limits();
+  MotionLimits m;
+  for (int j = 0; j < kArmJoints; ++j) {
+    m.lower[j] = y.lower[j];
+    m.upper[j] = y.upper[j];
+    m.max_velocity[j] = velocity_scale * y.max_velocity[j];
+    m.max_acceleration[j] = m.max_velocity[j] / ramp_time;
+  }
+  return m;
+}
+
+void MotionLimits::validate() const {
+  const ArmLimits& y = yumi_limits();
+  // a hair of slack so limits computed in degrees and converted back still pass
+  const double eps = 1e-9;
+  for (int j = 0; j < kArmJoints; ++j) {
+    const int c = j + 1;
+    if (!std::isfinite(lower[j]) || !std::isfinite(upper[j]) || lower[j] > upper[j])
+      throw_invalid("joint limits of chain joint ", c, ": need finite lower <= upper, got [", lower[j], ", ",
+                    upper[j], "] rad");
+    if (lower[j] < y.lower[j] - eps || upper[j] > y.upper[j] + eps)
+      throw_invalid("joint limits of chain joint ", c, " (ABB axis ", kChainToAbbAxis[j], ") [", lower[j], ", ",
+                    upper[j], "] rad lie outside the YuMi hard limits [", y.lower[j], ", ", y.upper[j], "] rad");
+    if (!(max_velocity[j] > 0.0) || !std::isfinite(max_velocity[j]) || max_velocity[j] > y.max_velocity[j] + eps)
+      throw_invalid("max_velocity of chain joint ", c, " must be in (0, ", y.max_velocity[j], "] rad/s, got ",
+                    max_velocity[j]);
+    if (!(max_acceleration[j] > 0.0) || !std::isfinite(max_acceleration[j]))
+      throw_invalid("max_acceleration of chain joint ", c, " must be a positive number of rad/s^2, got ",
+                    max_acceleration[j]);
+  }
+}
+
+TrajectoryGenerator::TrajectoryGenerator(const MotionLimits& limits, double cycle_time) : limits_(limits), dt_(cycle_time) {
+  limits_.validate();
+  if (!(cycle_time > 0.0 && std::isfinite(cycle_time)))
+    throw_invalid("cycle_time must be a positive number of seconds, got ", cycle_time);
+  for (int j = 0; j < kArmJoints; ++j) {
+    u_[j] = limits_.max_acceleration[j] * dt_ * dt_;
+    s_max_[j] = limits_.max_velocity[j] * dt_;
+  }
+}
+
+void TrajectoryGenerator::reset(const double* position) noexcept {
+  for (int j = 0; j < kArmJoints; ++j) {
+    q_[j] = position[j];
+    s_[j] = 0.0;
+  }
+}
+
+double TrajectoryGenerator::max_step_for_distance(double distance, double u) noexcept {
+  if (!(distance > 0.0)) return 0.0;
+  // Braking from step s covers dist(s) = sum_{i>=0, s-iu>0} (s - iu). For s in (nu, (n+1)u]:
+  // dist(s) = (n+1)s - u n(n+1)/2, and dist((n+1)u) = u (n+1)(n+2)/2. Find the smallest n with
+  // u (n+1)(n+2)/2 >= distance, then invert the linear piece.
+  const double x = distance / u;
+  double n = std::ceil((-3.0 + std::sqrt(1.0 + 8.0 * x)) / 2.0);
+  if (n < 0.0) n = 0.0;
+  while (n > 0.0 && u * n * (n + 1.0) / 2.0 >= distance) n -= 1.0;
+  while (u * (n + 1.0) * (n + 2.0) / 2.0 < distance) n += 1.0;
+  return (distance + u * n * (n + 1.0) / 2.0) / (n + 1.0);
+}
+
+void TrajectoryGenerator::step_toward(const double* target) noexcept {
+  for (int j = 0; j < kArmJoints; ++j) {
+    const double goal = std::clamp(target[j], limits_.lower[j], limits_.upper[j]);
+    const double e = goal - q_[j];
+    const double reach = std::min(max_step_for_distance(std::abs(e), u_[j]), s_max_[j]);
+    const double wanted = e >= 0.0 ? reach : -reach;
+    // |wanted| <= s_max and |s_| <= s_max, so the clamp keeps |s| <= s_max as well
+    const double s = std::clamp(wanted, s_[j] - u_[j], s_[j] + u_[j]);
+    // land exactly instead of leaving a rounding-error residue to creep over
+    if (std::abs(e - s) <= 1e-15 * std::max(1.0, std::abs(goal))) {
+      q_[j] = goal;
+    } else {
+      q_[j] += s;
+    }
+    s_[j] = s;
+  }
+}
+
+void TrajectoryGenerator::step_stop() noexcept {
+  for (int j = 0; j < kArmJoints; ++j) {
+    double s = s_[j];
+    if (std::abs(s) <= u_[j])
+      s = 0.0;
+    else
+      s -= s > 0.0 ? u_[j] : -u_[j];
+    q_[j] += s;
+    s_[j] = s;
+  }
+}
+
+void TrajectoryGenerator::velocity(double* out) const noexcept {
+  for (int j = 0; j < kArmJoints; ++j) out[j] = s_[j] / dt_;
+}
+
+bool TrajectoryGenerator::at_rest() const noexcept {
+  for (double s : s_)
+    if (s != 0.0) return false;
+  return true;
+}
+
+void MotionMonitor::reset() noexcept { *this = MotionMonitor{}; }
+
+void MotionMonitor::observe(double t, const double* position) noexcept {
+  if (samples_ > 0 && !(t > t_prev_)) {
+    ++ignored_;
+    return;
+  }
+  for (int j = 0; j < kArmJoints; ++j) {
+    const double q = position[j];
+    if (samples_ == 0) {
+      min_q_[j] = max_q_[j] = q;
+    } else {
+      min_q_[j] = std::min(min_q_[j], q);
+      max_q_[j] = std::max(max_q_[j], q);
+    }
+  }
+  if (samples_ > 0) {
+    const double dt = t - t_prev_;
+    for (int j = 0; j < kArmJoints; ++j) {
+      const double v = (position[j] - q_prev_[j]) / dt;
+      max_v_[j] = std::max(max_v_[j], std::abs(v));
+      if (have_v_) max_a_[j] = std::max(max_a_[j], std::abs(v - v_prev_[j]) / (0.5 * (dt + dt_prev_)));
+      v_prev_[j] = v;
+    }
+    have_v_ = true;
+    dt_prev_ = dt;
+  }
+  for (int j = 0; j < kArmJoints; ++j) q_prev_[j] = position[j];
+  t_prev_ = t;
+  ++samples_;
+}
+
+}  // namespace pliant
