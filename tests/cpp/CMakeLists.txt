@@ -22,6 +22,7 @@ add_executable(pliant_tests
 target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)
 target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}")
+include(stream/stream_tests.cmake)
 
 include(GoogleTest)
 gtest_discover_tests(pliant_tests DISCOVERY_MODE PRE_TEST)
