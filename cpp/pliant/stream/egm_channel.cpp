@@ -14,6 +14,7 @@ namespace {
 // datagrams read per wake-up before answering, so a flood cannot starve the reply
 constexpr int kMaxBatch = 64;
 constexpr int kSendErrorsForError = 3;
+constexpr int kUnusableForError = 3;
 
 bool all_finite(const double* v, int n) noexcept {
   for (int i = 0; i < n; ++i)
@@ -216,6 +217,17 @@ bool EgmChannel::from_feedback(const egm::EgmRobot& msg, double* chain) noexcept
   return true;
 }
 
+bool EgmChannel::usable(const egm::EgmRobot& msg) noexcept {
+  double chain[kArmJoints];
+  return msg.has_header && msg.header.has_seqno && from_feedback(msg, chain);
+}
+
+bool EgmChannel::is_restart(std::uint32_t seqno, std::uint32_t previous) const noexcept {
+  const auto diff = static_cast<std::int32_t>(seqno - previous);
+  const auto max_gap = std::max<std::int64_t>(1, static_cast<std::int64_t>(config_.session_timeout / config_.cycle_time));
+  return (seqno == 0 && previous != 0) || diff < -static_cast<std::int32_t>(config_.reorder_window) || diff > max_gap;
+}
+
 int EgmChannel::service(double timeout) noexcept {
   if ((++wakeups_ & 15) == 0) snap_.cpu_seconds = thread_cpu_seconds();
   if (!socket_.wait_readable(timeout)) {
@@ -223,25 +235,38 @@ int EgmChannel::service(double timeout) noexcept {
     publish();
     return 0;
   }
-  // drain: keep only the newest decodable EgmRobot from the controller
+  // drain the socket; keep the EgmRobot of the latest controller cycle
   int newest = -1;
+  int superseded = 0;  // picks of this batch replaced by a later cycle: received, not lost
   Datagram newest_dgram{};
   std::int64_t newest_read_ns = 0;
   Datagram d{};
+  ChannelCounters& c = snap_.counters;
   for (int n = 0; n < kMaxBatch; ++n) {
     if (!socket_.receive(rx_buf_, sizeof rx_buf_, d)) break;
     const std::int64_t read_ns = steady_ns();
-    ChannelCounters& c = snap_.counters;
     ++c.datagrams;
     if (d.source.address != controller_.address || (controller_.port != 0 && d.source.port != controller_.port)) {
       ++c.foreign;
       continue;
     }
     const int slot = newest == 0 ? 1 : 0;
+    const egm::EgmRobot& msg = rx_msg_[slot];
     if (d.truncated || egm::decode(rx_buf_, d.size, rx_msg_[slot]) != egm::DecodeStatus::OK) {
       ++c.malformed;
       continue;
     }
+    if (!usable(msg)) {
+      // one odd message does not end a session; a controller that only sends such ones does
+      ++c.unusable;
+      last_heard_ns_ = read_ns;
+      if (!in_session_ || ++consecutive_unusable_ >= kUnusableForError) {
+        in_session_ = false;
+        set_state(ChannelState::ERROR, StateReason::BAD_FEEDBACK, msg.header.seqno);
+      }
+      continue;
+    }
+    consecutive_unusable_ = 0;
     if (last_interval_rt_ != 0) {
       const std::int64_t dt_ns = d.rx_realtime_ns - last_interval_rt_;
       intervals_.record(dt_ns);
@@ -256,31 +281,40 @@ int EgmChannel::service(double timeout) noexcept {
       snap_.interval_max = std::max(snap_.interval_max, dt);
     }
     last_interval_rt_ = d.rx_realtime_ns;
-    if (newest >= 0) ++c.superseded;
+    if (newest >= 0) {
+      // two in one batch: a later cycle (or a restart) replaces the pick, a late one is dropped
+      const std::uint32_t s_new = msg.header.seqno, s_old = rx_msg_[newest].header.seqno;
+      const auto diff = static_cast<std::int32_t>(s_new - s_old);
+      if (diff == 0) {
+        ++c.duplicates;
+        continue;
+      }
+      if (diff < 0 && !is_restart(s_new, s_old)) {
+        ++c.reordered;
+        continue;
+      }
+      ++c.superseded;
+      ++superseded;
+    }
     newest = slot;
     newest_dgram = d;
     newest_read_ns = read_ns;
   }
   int sent = 0;
   if (newest >= 0)
-    sent = answer(rx_msg_[newest], newest_dgram, newest_read_ns);
+    sent = answer(rx_msg_[newest], newest_dgram, newest_read_ns, superseded);
   else
     on_idle(steady_ns());
   publish();
   return sent;
 }
 
-int EgmChannel::answer(const egm::EgmRobot& msg, const Datagram& dgram, std::int64_t read_ns) noexcept {
+int EgmChannel::answer(const egm::EgmRobot& msg, const Datagram& dgram, std::int64_t read_ns,
+                       int superseded) noexcept {
   ChannelCounters& c = snap_.counters;
   const std::uint32_t seqno = msg.header.seqno;
   double measured[kArmJoints];
-  if (!msg.has_header || !msg.header.has_seqno || !from_feedback(msg, measured)) {
-    ++c.unusable;
-    last_heard_ns_ = read_ns;
-    in_session_ = false;
-    set_state(ChannelState::ERROR, StateReason::BAD_FEEDBACK, seqno);
-    return 0;
-  }
+  from_feedback(msg, measured);  // checked by usable()
 
   // session bookkeeping: new session, restart, duplicate, late, or the next cycles
   bool fresh = !in_session_;
@@ -288,11 +322,9 @@ int EgmChannel::answer(const egm::EgmRobot& msg, const Datagram& dgram, std::int
   std::int64_t steps = 0;
   if (in_session_) {
     const auto diff = static_cast<std::int32_t>(seqno - last_seqno_);
-    const auto window = static_cast<std::int32_t>(config_.reorder_window);
-    const auto max_gap = std::max<std::int64_t>(1, static_cast<std::int64_t>(config_.session_timeout / config_.cycle_time));
     if (read_ns - last_heard_ns_ > seconds_to_ns(config_.session_timeout)) {
       fresh = true;
-    } else if ((seqno == 0 && last_seqno_ != 0) || diff < -window || diff > max_gap) {
+    } else if (is_restart(seqno, last_seqno_)) {
       fresh = restart = true;
     } else if (diff == 0) {
       ++c.duplicates;
@@ -304,7 +336,7 @@ int EgmChannel::answer(const egm::EgmRobot& msg, const Datagram& dgram, std::int
       return 0;
     } else {
       steps = diff;
-      c.lost += static_cast<std::uint64_t>(diff - 1);
+      c.lost += static_cast<std::uint64_t>(std::max(0, diff - 1 - superseded));
     }
   }
   last_heard_ns_ = read_ns;

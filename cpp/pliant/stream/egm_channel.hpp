@@ -46,7 +46,8 @@ enum class StateReason : std::uint8_t {
   TARGET_FRESH,        ///< following the target
   NO_TARGET,           ///< no target set: holding
   TARGET_STALE,        ///< target older than target_timeout: stopping, then holding
-  BAD_FEEDBACK,        ///< EgmRobot without seqno or without 6 + 1 finite feedback joints: not answered
+  BAD_FEEDBACK,        ///< EgmRobot without seqno or 6 + 1 finite feedback joints (at a session's
+                       ///< start, or three in a row): not answered
   SEND_FAILED,         ///< three replies in a row could not be sent
   STOPPED,             ///< channel stopped
 };
@@ -100,9 +101,9 @@ struct ChannelCounters {
   std::uint64_t foreign = 0;      ///< dropped: not from the configured controller address/port
   std::uint64_t malformed = 0;    ///< dropped: not a decodable EgmRobot, or oversized
   std::uint64_t unusable = 0;     ///< dropped: no seqno or no 6 + 1 finite feedback joints
-  std::uint64_t superseded = 0;   ///< dropped: a newer EgmRobot was queued behind it
-  std::uint64_t duplicates = 0;   ///< dropped: the seqno was already answered
-  std::uint64_t reordered = 0;    ///< dropped: older than the last answered seqno
+  std::uint64_t superseded = 0;   ///< dropped: an EgmRobot of a later cycle was queued behind it
+  std::uint64_t duplicates = 0;   ///< dropped: the seqno was already answered or queued
+  std::uint64_t reordered = 0;    ///< dropped: older than the last answered or queued seqno
   std::uint64_t lost = 0;         ///< controller messages never received (seqno gaps)
   std::uint64_t send_errors = 0;  ///< replies the socket refused
   std::uint64_t cycles = 0;       ///< controller cycles the generator advanced
@@ -213,10 +214,12 @@ class EgmChannel {
 
   void run() noexcept;
   void on_idle(std::int64_t now_ns) noexcept;
-  int answer(const egm::EgmRobot& msg, const Datagram& dgram, std::int64_t read_ns) noexcept;
+  int answer(const egm::EgmRobot& msg, const Datagram& dgram, std::int64_t read_ns, int superseded) noexcept;
   void set_state(ChannelState to, StateReason reason, std::uint32_t seqno, bool always = false) noexcept;
   void publish() noexcept;
   static bool from_feedback(const egm::EgmRobot& msg, double* chain) noexcept;
+  static bool usable(const egm::EgmRobot& msg) noexcept;
+  bool is_restart(std::uint32_t seqno, std::uint32_t previous) const noexcept;
 
   ChannelConfig config_;
   Endpoint controller_{};
@@ -239,6 +242,7 @@ class EgmChannel {
   std::int64_t last_interval_rt_ = 0;  // kernel time of the last controller datagram
   double interval_n_ = 0, interval_mean_ = 0, interval_m2_ = 0;
   int consecutive_send_errors_ = 0;
+  int consecutive_unusable_ = 0;
   std::uint64_t wakeups_ = 0;
   ChannelSnapshot snap_;  // the socket thread's working copy
   egm::EgmRobot rx_msg_[2];

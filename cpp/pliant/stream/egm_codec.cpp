@@ -38,6 +38,21 @@ DecodeStatus read_varint(Reader& r, std::uint64_t& v) {
   return DecodeStatus::BAD_VARINT;
 }
 
+// Tags and lengths: protobuf reads at most 5 bytes for them and keeps the low 32 bits.
+DecodeStatus read_varint32(Reader& r, std::uint64_t& v) {
+  std::uint64_t result = 0;
+  for (int i = 0; i < 5; ++i) {
+    if (r.p == r.end) return DecodeStatus::TRUNCATED;
+    const std::uint8_t b = *r.p++;
+    result |= static_cast<std::uint64_t>(b & 0x7F) << (7 * i);
+    if ((b & 0x80) == 0) {
+      v = result & 0xFFFFFFFFull;
+      return DecodeStatus::OK;
+    }
+  }
+  return DecodeStatus::BAD_VARINT;
+}
+
 DecodeStatus read_fixed64(Reader& r, std::uint64_t& bits) {
   if (r.left() < 8) return DecodeStatus::TRUNCATED;
   bits = 0;
@@ -62,7 +77,7 @@ DecodeStatus read_double(Reader& r, double& v) {
 // A length-delimited payload as its own reader.
 DecodeStatus read_length_delimited(Reader& r, Reader& sub) {
   std::uint64_t len;
-  PLIANT_EGM_TRY(read_varint(r, len));
+  PLIANT_EGM_TRY(read_varint32(r, len));
   if (len > r.left()) return DecodeStatus::TRUNCATED;
   sub.p = r.p;
   sub.end = r.p + len;
@@ -72,8 +87,7 @@ DecodeStatus read_length_delimited(Reader& r, Reader& sub) {
 
 DecodeStatus read_key(Reader& r, std::uint32_t& field, std::uint32_t& wire_type) {
   std::uint64_t key;
-  PLIANT_EGM_TRY(read_varint(r, key));
-  if (key > 0xFFFFFFFFull) return DecodeStatus::BAD_FIELD;
+  PLIANT_EGM_TRY(read_varint32(r, key));
   field = static_cast<std::uint32_t>(key >> 3);
   wire_type = static_cast<std::uint32_t>(key & 7);
   if (field == 0) return DecodeStatus::BAD_FIELD;
@@ -384,7 +398,14 @@ template <>
 DecodeStatus parse(Reader r, EgmMeasuredForce& m) {
   return for_each_field(r, [&](Reader& r, std::uint32_t f, std::uint32_t wt, bool& h) {
     if (f == 1 && wt == VARINT) return field_bool(r, wt, h, m.has_fc_active, m.fc_active);
-    if (f == 1 || f == 2) return field_doubles(r, wt, h, m.force);
+    if (f == 1) return field_doubles(r, wt, h, m.force);
+    if (f == 2 && wt == LEN) {
+      // unknown to egm.proto: accept exactly what protobuf would skip, read it when it is doubles
+      Reader peek = r, sub;
+      PLIANT_EGM_TRY(read_length_delimited(peek, sub));
+      if (sub.left() % 8 != 0) return DecodeStatus::OK;
+    }
+    if (f == 2) return field_doubles(r, wt, h, m.force);
     return DecodeStatus::OK;
   });
 }

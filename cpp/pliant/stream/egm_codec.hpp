@@ -22,7 +22,7 @@ namespace pliant::egm {
 enum class DecodeStatus : std::uint8_t {
   OK = 0,
   TRUNCATED,        ///< input ends inside a field
-  BAD_VARINT,       ///< varint longer than 10 bytes
+  BAD_VARINT,       ///< varint longer than 10 bytes (5 for tags and lengths, as protobuf)
   BAD_WIRE_TYPE,    ///< wire type 6 or 7, or an end-group without its start
   BAD_FIELD,        ///< field number 0
   BAD_LENGTH,       ///< length prefix past the end, or packed doubles not a multiple of 8 bytes

@@ -72,6 +72,7 @@ void SimFaults::validate() const {
   check_probability(delay_probability, "delay_probability");
   check_probability(duplicate, "duplicate");
   check_probability(reorder, "reorder");
+  check_probability(garbage, "garbage");
   if (!(delay >= 0.0 && delay <= 5.0)) throw_invalid("delay must be in [0, 5] s, got ", delay);
 }
 
@@ -287,6 +288,8 @@ void SimulatedController::tick(ArmState& a, std::int64_t now) noexcept {
       st.max_acceleration[j] = std::max(st.max_acceleration[j], a.monitor.max_acceleration()[j]);
     }
     st.monitor_samples = a.monitor.samples();
+    st.reference_min = a.monitor.min_position();
+    st.reference_max = a.monitor.max_position();
     if (a.fifo_size == kFifo) {
       a.fifo_head = (a.fifo_head + 1) % kFifo;
       --a.fifo_size;
@@ -398,6 +401,19 @@ void SimulatedController::tick(ArmState& a, std::int64_t now) noexcept {
         }
       }
     }
+  }
+
+  // garbage from the controller's own port: random bytes, or an EgmRobot cut short
+  if (!silent && rnd.chance(f.garbage)) {
+    Packet g;
+    if (rnd.chance(0.5)) {
+      g.size = 1 + static_cast<std::size_t>(rnd.uniform(rnd.engine) * 200.0);
+      for (std::size_t i = 0; i < g.size; ++i) g.bytes[i] = static_cast<std::uint8_t>(rnd.engine());
+    } else {
+      const std::size_t n = egm::encode(a.robot, g.bytes, sizeof g.bytes);
+      g.size = n > 2 ? n - 1 - static_cast<std::size_t>(rnd.uniform(rnd.engine) * static_cast<double>(n / 2)) : 0;
+    }
+    if (g.size > 0 && a.socket.send_to(g.bytes, g.size, a.sensor)) ++st.garbage_sent;
   }
 
   // 5. send what is due

@@ -9,7 +9,8 @@
 /// reference with a first-order lag, within ABB's joint position and velocity limits, and (4)
 /// sends an EgmRobot with header, feedback, planned, motor/MCI/RAPID states, convergence flag and
 /// utilization rate. Faults can be injected: loss, delay spikes, duplication and reordering of
-/// EgmRobot messages, loss of replies, and a controller restart (seqno back to 0).
+/// EgmRobot messages, garbage datagrams, loss of replies, and a controller restart (seqno back
+/// to 0).
 ///
 /// It also checks what it receives: references outside the hard limits or not finite are
 /// counted, and a MotionMonitor over the references' header.tm (the streamer's controller-time
@@ -38,6 +39,7 @@ struct SimFaults {
   double delay = 0.02;           ///< s
   double duplicate = 0;          ///< an EgmRobot is sent twice
   double reorder = 0;            ///< an EgmRobot is sent after the next one
+  double garbage = 0;            ///< an extra datagram of random bytes or a cut-off EgmRobot is sent
   /// @throws std::invalid_argument naming the field
   void validate() const;
 };
@@ -94,7 +96,10 @@ struct SimArmStatus {
   /// MotionMonitor over the received references (reset at each streamer session).
   std::array<double, kArmJoints> max_velocity{};      ///< rad/s, largest over all sessions
   std::array<double, kArmJoints> max_acceleration{};  ///< rad/s^2, largest over all sessions
+  std::array<double, kArmJoints> reference_min{};     ///< rad, smallest reference of this session
+  std::array<double, kArmJoints> reference_max{};     ///< rad, largest reference of this session
   long monitor_samples = 0;
+  std::uint64_t garbage_sent = 0;  ///< garbage datagrams injected
 };
 
 struct SimStatus {
