@@ -13,6 +13,7 @@ nanobind_add_module(_core NB_STATIC
   module.cpp
   common.hpp
   mesh.cpp
-  fem.cpp)
+  fem.cpp
+  stream.cpp)
 target_link_libraries(_core PRIVATE pliant::core)
 install(TARGETS _core LIBRARY DESTINATION pliant)

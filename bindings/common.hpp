@@ -21,5 +21,6 @@ namespace pliant::bindings {
 
 void bind_mesh(nb::module_& m);
 void bind_fem(nb::module_& m);
+void bind_stream(nb::module_& m);
 
 }  // namespace pliant::bindings

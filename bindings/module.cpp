@@ -11,4 +11,6 @@ NB_MODULE(_core, m) {
   pliant::bindings::bind_mesh(mesh);
   nb::module_ fem = m.def_submodule("fem", "Materials, energy terms and the statics solver.");
   pliant::bindings::bind_fem(fem);
+  nb::module_ stream = m.def_submodule("stream", "Streaming joint targets to the YuMi over ABB EGM.");
+  pliant::bindings::bind_stream(stream);
 }

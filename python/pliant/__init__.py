@@ -7,7 +7,7 @@ package re-exports it with a Pythonic layer. Units are SI throughout (m, N, Pa, 
 from __future__ import annotations
 
 from . import _core
-from . import io, mesh, statics
+from . import io, mesh, statics, stream
 from .export import export_state, load_state
 from .mesh import (
     SurfaceMesh,
@@ -38,6 +38,7 @@ __all__ = [
     "io",
     "mesh",
     "statics",
+    "stream",
     "TetMesh",
     "SurfaceMesh",
     "make_box",

@@ -15,6 +15,7 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -37,8 +38,10 @@ COLUMNS = [
 
 
 def add_arguments(p) -> None:
-    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics"],
+    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "stream"],
                    help="which benchmarks to run (default: all)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds of streaming for the stream suite (default 60, 5 with --quick)")
     p.add_argument("--csv", metavar="PATH", help="also write the table as CSV")
     p.add_argument("--quick", action="store_true", help="skip the largest case (for smoke tests)")
     p.add_argument("--repeats", type=int, default=7, help="timed repetitions per measurement (median)")
@@ -128,6 +131,10 @@ def main(args) -> int:
     if getattr(args, "case", None) is not None:
         print(json.dumps(_statics_case(args.case, args.repeats)))
         return 0
+    if args.suite == "stream":
+        from .stream import benchmark as stream_benchmark
+
+        return stream_benchmark.main(args)
     sizes = STATICS_SIZES[:-1] if args.quick else STATICS_SIZES
     print(f"pliant bench statics ({'quick' if args.quick else 'full'}; median of {args.repeats})", flush=True)
     rows = run_statics(sizes, args.repeats)
@@ -138,6 +145,13 @@ def main(args) -> int:
             w.writeheader()
             w.writerows(rows)
         print(f"wrote {args.csv}")
+    if args.suite == "all":
+        import argparse
+
+        from .stream import benchmark as stream_benchmark
+
+        stream_csv = str(Path(args.csv).with_name(Path(args.csv).stem + "_stream.csv")) if args.csv else None
+        return stream_benchmark.main(argparse.Namespace(**{**vars(args), "csv": stream_csv}))
     return 0
 
 

@@ -70,6 +70,12 @@ def cmd_bench(args) -> int:
     return bench.main(args)
 
 
+def cmd_stream(args) -> int:
+    from .stream import commands
+
+    return commands.main(args)
+
+
 def cmd_mesh(args) -> int:
     from . import meshgen
 
@@ -105,6 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     meshgen.add_arguments(m)
     m.set_defaults(func=cmd_mesh)
+
+    st = sub.add_parser("stream", help="stream joint targets to the YuMi over EGM (run, sim)",
+                        description="Stream joint targets to the YuMi over ABB EGM (run), or simulate the "
+                                    "controller side (sim).")
+    from .stream import commands as stream_commands
+
+    stream_commands.add_arguments(st)
+    st.set_defaults(func=cmd_stream)
     return p
 
 

@@ -48,6 +48,7 @@ struct SimulatedController::ArmState {
   bool restart_pending = false;
   std::int64_t restart_at_ns = 0;
   bool sensor_active = false;
+  std::int64_t last_reference_ns = 0;
   // references received and not yet consumed
   std::array<std::array<double, kArmJoints>, kFifo> fifo{};
   int fifo_head = 0, fifo_size = 0;
@@ -92,6 +93,8 @@ void SimConfig::validate() const {
   if (!(cycle_time >= 1e-3 && cycle_time <= 1.0)) throw_invalid("cycle_time must be in [0.001, 1] s, got ", cycle_time);
   if (!(time_constant > 0.0 && std::isfinite(time_constant)))
     throw_invalid("time_constant must be a positive number of seconds, got ", time_constant);
+  if (!(comm_timeout >= 2.0 * cycle_time && std::isfinite(comm_timeout)))
+    throw_invalid("comm_timeout must be at least two cycles, got ", comm_timeout);
   faults.validate();
   const ArmLimits& lim = yumi_limits();
   for (const SimArmConfig* a : {&left, &right})
@@ -309,8 +312,14 @@ void SimulatedController::tick(ArmState& a, std::int64_t now) noexcept {
       --a.fifo_size;
       ++st.consumed;
       a.sensor_active = true;
+      a.last_reference_ns = now;
     } else if (a.sensor_active) {
-      ++st.missed_cycles;
+      if (now - a.last_reference_ns > static_cast<std::int64_t>(config_.comm_timeout * 1e9)) {
+        a.sensor_active = false;  // what RAPID reports as ERR_UDPUC_COMM
+        ++st.comm_timeouts;
+      } else {
+        ++st.missed_cycles;
+      }
     }
   }
 

@@ -59,6 +59,9 @@ struct SimConfig {
   bool enable_right = true;
   double cycle_time = 0.004;     ///< s
   double time_constant = 0.02;   ///< s, first-order lag of the joints toward the reference
+  /// s without references after which the controller gives up on the sensor (RAPID's
+  /// \CommTimeout; ABB's default is about 1 s); missed cycles are counted only before that
+  double comm_timeout = 1.0;
   std::uint64_t seed = 1;        ///< of the fault injection
   SimFaults faults;
 
@@ -85,6 +88,7 @@ struct SimArmStatus {
   std::uint64_t reply_dropped = 0;  ///< EgmSensor ignored by the reply-loss fault
   std::uint64_t consumed = 0;       ///< references taken from the FIFO (one per cycle at most)
   std::uint64_t missed_cycles = 0;  ///< cycles of an active session with no new reference
+  std::uint64_t comm_timeouts = 0;  ///< sessions the sensor let lapse (comm_timeout of silence)
   std::uint64_t foreign = 0;        ///< datagrams not from the streamer's address and port
   std::uint64_t malformed = 0;      ///< not a decodable EgmSensor
   std::uint64_t bad_references = 0; ///< decodable, but not 6 + 1 finite planned joints
