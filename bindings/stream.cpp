@@ -391,6 +391,7 @@ void bind_stream(nb::module_& m) {
       .def_rw("time_constant", &SimConfig::time_constant)
       .def_rw("comm_timeout", &SimConfig::comm_timeout)
       .def_rw("seed", &SimConfig::seed)
+      .def_rw("realtime_priority", &SimConfig::realtime_priority)
       .def_rw("faults", &SimConfig::faults)
       .def("validate", &SimConfig::validate);
 
@@ -432,7 +433,8 @@ void bind_stream(nb::module_& m) {
       .def_ro("ticks", &SimStatus::ticks)
       .def_ro("late_ticks", &SimStatus::late_ticks)
       .def_ro("max_lateness", &SimStatus::max_lateness, "s")
-      .def_ro("cpu_seconds", &SimStatus::cpu_seconds);
+      .def_ro("cpu_seconds", &SimStatus::cpu_seconds)
+      .def_ro("realtime", &SimStatus::realtime);
 
   nb::class_<SimulatedController>(m, "SimulatedController", "The controller side of EGM for both arms.")
       .def(nb::init<const SimConfig&>(), "config"_a, "Validates and binds the sockets.")

@@ -42,6 +42,8 @@ def add_arguments(p) -> None:
                    help="which benchmarks to run (default: all)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds of streaming for the stream suite (default 60, 5 with --quick)")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help="stream suite: SCHED_FIFO priority of the socket threads (needs CAP_SYS_NICE)")
     p.add_argument("--csv", metavar="PATH", help="also write the table as CSV")
     p.add_argument("--quick", action="store_true", help="skip the largest case (for smoke tests)")
     p.add_argument("--repeats", type=int, default=7, help="timed repetitions per measurement (median)")

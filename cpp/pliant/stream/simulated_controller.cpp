@@ -2,6 +2,8 @@
 
 #include <pliant/common/errors.hpp>
 
+#include <pthread.h>
+#include <sched.h>
 #include <time.h>
 
 #include <algorithm>
@@ -96,6 +98,8 @@ void SimConfig::validate() const {
   if (!(comm_timeout >= 2.0 * cycle_time && std::isfinite(comm_timeout)))
     throw_invalid("comm_timeout must be at least two cycles, got ", comm_timeout);
   faults.validate();
+  if (realtime_priority < 0 || realtime_priority > 99)
+    throw_invalid("realtime_priority must be in 0..99, got ", realtime_priority);
   const ArmLimits& lim = yumi_limits();
   for (const SimArmConfig* a : {&left, &right})
     for (int j = 0; j < kArmJoints; ++j)
@@ -180,6 +184,11 @@ void SimulatedController::run() noexcept {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     local = status_;
+  }
+  if (config_.realtime_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = config_.realtime_priority;
+    local.realtime = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0;
   }
   while (!stop_requested_.load(std::memory_order_relaxed)) {
     timespec ts{static_cast<time_t>(next / 1000000000), static_cast<long>(next % 1000000000)};

@@ -63,6 +63,7 @@ struct SimConfig {
   /// \CommTimeout; ABB's default is about 1 s); missed cycles are counted only before that
   double comm_timeout = 1.0;
   std::uint64_t seed = 1;        ///< of the fault injection
+  int realtime_priority = 0;     ///< SCHED_FIFO priority of the cycle thread (0 = default policy)
   SimFaults faults;
 
   /// Ports 6511/6512 to the streamer on 127.0.0.1, both arms at ABB's home pose.
@@ -112,6 +113,7 @@ struct SimStatus {
   std::uint64_t late_ticks = 0;  ///< cycles that started more than half a cycle late
   double max_lateness = 0;       ///< s
   double cpu_seconds = 0;        ///< CPU time of the simulator thread
+  bool realtime = false;         ///< SCHED_FIFO granted
 };
 
 class SimulatedController {

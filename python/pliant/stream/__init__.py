@@ -494,7 +494,8 @@ class SimulatedController:
     def __init__(self, sensor_ports: Sequence[int] = DEFAULT_PORTS, *, sensor_address: str = "127.0.0.1",
                  bind_address: str = "127.0.0.1", ports: Sequence[int] = (0, 0),
                  arms: Iterable = ("left", "right"), cycle_time: float = 0.004, time_constant: float = 0.02,
-                 comm_timeout: float = 1.0, initial=None, seed: int = 1, **faults) -> None:
+                 comm_timeout: float = 1.0, initial=None, seed: int = 1, realtime_priority: int = 0,
+                 **faults) -> None:
         enabled = _arms(arms)
         sensor_ports = _two_ports(sensor_ports, "sensor_ports")
         ports = _two_ports(ports, "ports")
@@ -507,6 +508,7 @@ class SimulatedController:
         cfg.time_constant = float(time_constant)
         cfg.comm_timeout = float(comm_timeout)
         cfg.seed = int(seed)
+        cfg.realtime_priority = int(realtime_priority)
         cfg.faults = self._faults(faults)
         init = np.asarray(YUMI_HOME if initial is None else initial, dtype=np.float64).reshape(-1)
         if init.shape != (14,):
@@ -594,7 +596,7 @@ class SimulatedController:
         and the simulator's own timing (late ticks, CPU seconds)."""
         st = self._impl.status()
         out = {"ticks": st.ticks, "late_ticks": st.late_ticks, "max_lateness": st.max_lateness,
-               "cpu_seconds": st.cpu_seconds}
+               "cpu_seconds": st.cpu_seconds, "realtime": st.realtime}
         for a, s in ((Arm.LEFT, st.left), (Arm.RIGHT, st.right)):
             if s.enabled:
                 d = {k: getattr(s, k) for k in _SIM_COUNTERS}

@@ -36,14 +36,15 @@ COLUMNS = [
 P99_TARGET = 0.5e-3  # s
 
 
-def run(duration: float = 60.0, progress: bool = True) -> tuple[list[dict], dict]:
+def run(duration: float = 60.0, progress: bool = True, realtime_priority: int = 0) -> tuple[list[dict], dict]:
     from . import YUMI_HOME, loopback
 
     amplitude, frequency = 0.2, 0.25  # rad, Hz: within the default limits, always moving
     sign = np.where(np.arange(14) % 2 == 0, 1.0, -1.0)
     usage0 = resource.getrusage(resource.RUSAGE_SELF)
     wall0 = time.monotonic()
-    with loopback() as (streamer, sim):
+    rt = int(realtime_priority)
+    with loopback(realtime_priority=rt, sim={"realtime_priority": rt}) as (streamer, sim):
         if not streamer.wait_for_session(10.0):
             raise RuntimeError("the simulated controller did not start a session")
         t0 = time.monotonic()
@@ -91,6 +92,7 @@ def run(duration: float = 60.0, progress: bool = True) -> tuple[list[dict], dict
         "sim_max_lateness_ms": simstats["max_lateness"] * 1e3,
         "sim_cpu_percent": 100.0 * simstats["cpu_seconds"] / wall,
         "process_cpu_percent": 100.0 * cpu / wall,
+        "realtime": bool(stats["left"]["realtime"] and stats["right"]["realtime"] and simstats["realtime"]),
     }
     return rows, summary
 
@@ -109,9 +111,12 @@ def main(args) -> int:
     if not duration > 0:
         print("pliant bench: error: --duration must be positive")
         return 2
-    print(f"pliant bench stream (loopback, simulated YuMi controller, both arms at 250 Hz, {duration:g} s)",
-          flush=True)
-    rows, summary = run(duration)
+    rt = int(getattr(args, "realtime_priority", 0) or 0)
+    print(f"pliant bench stream (loopback, simulated YuMi controller, both arms at 250 Hz, {duration:g} s, "
+          f"{'SCHED_FIFO priority %d' % rt if rt else 'default scheduling'})", flush=True)
+    rows, summary = run(duration, realtime_priority=rt)
+    if rt and not summary["realtime"]:
+        print("note: SCHED_FIFO was refused (needs root or CAP_SYS_NICE); ran with default scheduling")
     print_table(rows)
     print(f"simulated controller: {summary['sim_late_cycles']} late cycles (max {summary['sim_max_lateness_ms']:.2f} ms), "
           f"thread CPU {summary['sim_cpu_percent']:.2f} %; whole process CPU {summary['process_cpu_percent']:.1f} % "
