@@ -410,6 +410,7 @@ void bind_stream(nb::module_& m) {
       .def_ro("consumed", &SimArmStatus::consumed)
       .def_ro("missed_cycles", &SimArmStatus::missed_cycles)
       .def_ro("comm_timeouts", &SimArmStatus::comm_timeouts)
+      .def_ro("catch_up_cycles", &SimArmStatus::catch_up_cycles)
       .def_ro("foreign", &SimArmStatus::foreign)
       .def_ro("malformed", &SimArmStatus::malformed)
       .def_ro("bad_references", &SimArmStatus::bad_references)

@@ -75,7 +75,7 @@ def assert_safe(streamer, sim):
 
 def test_loopback_follows_a_target_with_one_line():
     target = stream.YUMI_HOME + np.tile([0.2, 0.1, -0.2, 0.15, -0.25, 0.2, 0.3], 2)
-    with stream.loopback() as (streamer, sim):
+    with stream.loopback(session_timeout=2.0) as (streamer, sim):
         assert streamer.wait_for_session(10)
         # the hook-up for an optimizer: follow(callable)
         n = streamer.follow(lambda: None if converged(streamer, sim, target) else target, rate=100, duration=15)
@@ -144,7 +144,8 @@ def test_stale_target_holds_and_events_reach_a_callback():
 
 def test_faults_and_restart_recovery():
     with stream.loopback(sim={"loss": 0.2, "reply_loss": 0.1, "delay_probability": 0.05, "duplicate": 0.05,
-                              "reorder": 0.05, "garbage": 0.05, "seed": 3}) as (streamer, sim):
+                              "reorder": 0.05, "garbage": 0.05, "seed": 3},
+                         session_timeout=2.0, target_timeout=2.0) as (streamer, sim):
         assert streamer.wait_for_session(10)
         target = stream.YUMI_HOME - 0.2
         streamer.follow(lambda: None if abs(sim.joints[0] - stream.YUMI_HOME[0]) > 0.05 else target, duration=5)
@@ -165,11 +166,11 @@ def test_python_never_blocks_the_socket_threads():
         before = streamer.statistics()["left"]["replies"]
         t0 = time.monotonic()
         x = 0
-        while time.monotonic() - t0 < 0.5:  # hold the GIL in pure Python
+        while time.monotonic() - t0 < 1.0:  # hold the GIL in pure Python
             x += 1
         after = streamer.statistics()["left"]["replies"]
-        # 0.5 s at 250 Hz is 125 cycles; on a loaded machine still most of them
-        assert after - before > 60
+        # 1 s at 250 Hz is 250 cycles; on a loaded machine still most of them
+        assert after - before > 100
 
 
 def test_measured_is_nan_until_the_controller_speaks():

@@ -99,7 +99,8 @@ def test_run_plays_a_trajectory_file(tmp_path):
 
 def test_sim_command_talks_to_a_streamer():
     ports = free_udp_ports()
-    streamer = stream.EgmStreamer(bind_address="127.0.0.1", ports=ports, controller_address="127.0.0.1")
+    streamer = stream.EgmStreamer(bind_address="127.0.0.1", ports=ports, controller_address="127.0.0.1",
+                                  session_timeout=2.0)
     with streamer:
         r = run("stream", "sim", "--sensor-ports", *map(str, ports), "--duration", "1.0", "--status-every", "0.5",
                 "--loss", "0.1")

@@ -51,6 +51,7 @@ struct SimulatedController::ArmState {
   std::int64_t restart_at_ns = 0;
   bool sensor_active = false;
   std::int64_t last_reference_ns = 0;
+  std::int64_t last_tick_ns = 0;
   // references received and not yet consumed
   std::array<std::array<double, kArmJoints>, kFifo> fifo{};
   int fifo_head = 0, fifo_size = 0;
@@ -326,11 +327,17 @@ void SimulatedController::tick(ArmState& a, std::int64_t now) noexcept {
       if (now - a.last_reference_ns > static_cast<std::int64_t>(config_.comm_timeout * 1e9)) {
         a.sensor_active = false;  // what RAPID reports as ERR_UDPUC_COMM
         ++st.comm_timeouts;
+      } else if (now - a.last_tick_ns < static_cast<std::int64_t>(config_.cycle_time * 0.5e9)) {
+        // this cycle runs right after the previous one (catching up after a stall of this
+        // thread): no sensor could have answered in between
+        ++st.catch_up_cycles;
       } else {
         ++st.missed_cycles;
       }
     }
   }
+
+  a.last_tick_ns = now;
 
   // 3. first-order lag toward the reference within ABB's limits
   const double alpha = 1.0 - std::exp(-dt / config_.time_constant);

@@ -88,7 +88,12 @@ struct SimArmStatus {
   std::uint64_t received = 0;       ///< valid EgmSensor references queued
   std::uint64_t reply_dropped = 0;  ///< EgmSensor ignored by the reply-loss fault
   std::uint64_t consumed = 0;       ///< references taken from the FIFO (one per cycle at most)
-  std::uint64_t missed_cycles = 0;  ///< cycles of an active session with no new reference
+  /// Cycles of an active session without a new reference although the sensor had at least half
+  /// a cycle to answer the previous EgmRobot.
+  std::uint64_t missed_cycles = 0;
+  /// Cycles without a new reference that ran less than half a cycle after the previous one,
+  /// because this thread was catching up after being stalled (not the sensor's fault).
+  std::uint64_t catch_up_cycles = 0;
   std::uint64_t comm_timeouts = 0;  ///< sessions the sensor let lapse (comm_timeout of silence)
   std::uint64_t foreign = 0;        ///< datagrams not from the streamer's address and port
   std::uint64_t malformed = 0;      ///< not a decodable EgmSensor

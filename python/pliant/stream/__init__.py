@@ -473,7 +473,7 @@ class EgmStreamer:
 
 
 _SIM_COUNTERS = ("ticks", "sent", "dropped", "delayed", "duplicated", "reordered", "received", "reply_dropped",
-                 "consumed", "missed_cycles", "comm_timeouts", "foreign", "malformed", "bad_references", "limit_violations",
+                 "consumed", "missed_cycles", "catch_up_cycles", "comm_timeouts", "foreign", "malformed", "bad_references", "limit_violations",
                  "queue_overflow", "max_queue_depth", "restarts", "sensor_sessions", "garbage_sent")
 
 

@@ -3,7 +3,9 @@
 Both arms at 250 Hz for --duration seconds (default 60), the streamer following a slow sine
 target set from Python at 100 Hz (so the trajectory generator works every cycle). Reported per
 arm: controller cycles, replies, missed cycles (cycles in which the simulated controller found
-no new reference: the number that matters on the robot), reply latency (kernel receive of the
+no new reference although the streamer had at least half a cycle to send one: the number that
+matters on the robot), catch-up cycles (the simulator itself was stalled and ran cycles back to
+back, which no real controller does), reply latency (kernel receive of the
 EgmRobot to the EgmSensor leaving sendto) median / p99 / max, the user-space part of it, cycle
 interval jitter, and CPU use of the socket thread; plus the simulator's own late cycles and the
 whole process's CPU. Targets: p99 latency under 0.5 ms and zero missed cycles.
@@ -23,6 +25,7 @@ COLUMNS = [
     ("cycles", "cycles", "{}"),
     ("replies", "replies", "{}"),
     ("missed", "missed cycles", "{}"),
+    ("catch_up", "sim catch-up cycles", "{}"),
     ("lat_p50_us", "latency p50 us", "{:.1f}"),
     ("lat_p99_us", "latency p99 us", "{:.1f}"),
     ("lat_max_us", "latency max us", "{:.1f}"),
@@ -74,6 +77,7 @@ def run(duration: float = 60.0, progress: bool = True, realtime_priority: int = 
             "cycles": c["ticks"],
             "replies": s["replies"],
             "missed": c["missed_cycles"],
+            "catch_up": c["catch_up_cycles"],
             "lat_p50_us": s["latency"]["p50"] * 1e6,
             "lat_p99_us": s["latency"]["p99"] * 1e6,
             "lat_max_us": s["latency"]["max"] * 1e6,

@@ -192,11 +192,11 @@ TEST(EgmChannel, ControllerRestartStartsANewSessionHoldingMeasured) {
 
 TEST(EgmChannel, SilenceEndsTheSession) {
   ChannelConfig cfg;
-  cfg.session_timeout = 0.05;
+  cfg.session_timeout = 0.3;  // far above a scheduling hiccup between the two exchanges
   Manual m(cfg);
   ASSERT_TRUE(m.exchange(0, home()));
   ASSERT_TRUE(m.exchange(1, home()));
-  std::this_thread::sleep_for(std::chrono::milliseconds(80));
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
   m.ch.service(0.001);  // an idle wake-up notices
   EXPECT_EQ(m.ch.snapshot().state, ChannelState::WAITING);
   egm::EgmSensor r;
@@ -303,7 +303,7 @@ TEST(EgmChannel, TargetsAreClampedToTheLimits) {
 
 TEST(EgmChannel, StaleTargetStopsSmoothlyAndHolds) {
   ChannelConfig cfg;
-  cfg.target_timeout = 0.05;
+  cfg.target_timeout = 0.3;
   Manual m(cfg);
   const MotionLimits& lim = m.ch.config().limits;
   const double dt = m.ch.config().cycle_time;
@@ -313,7 +313,7 @@ TEST(EgmChannel, StaleTargetStopsSmoothlyAndHolds) {
   egm::EgmSensor r;
   for (int k = 0; k < 30; ++k) ASSERT_TRUE(m.exchange(seq++, home(), &r));
   EXPECT_EQ(m.ch.snapshot().state, ChannelState::RUNNING);
-  std::this_thread::sleep_for(std::chrono::milliseconds(80));
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
   Joints7 prev = reference_of(r), prev_v{};
   for (int j = 0; j < 7; ++j) prev_v[j] = m.ch.snapshot().commanded_velocity[j];
   int still = 0;

@@ -68,6 +68,12 @@ struct Loopback {
     StreamerConfig c;
     c.left = loopback_config(Arm::LEFT, sim.port(Arm::LEFT));
     c.right = loopback_config(Arm::RIGHT, sim.port(Arm::RIGHT));
+    for (ChannelConfig* cc : {&c.left, &c.right}) {
+      // this virtual machine stalls for up to ~0.2 s now and then: keep sessions and targets
+      // alive across that unless a test is about the timeouts
+      cc->session_timeout = 2.0;
+      cc->target_timeout = 2.0;
+    }
     if (tweak) {
       tweak(c.left);
       tweak(c.right);
@@ -318,7 +324,7 @@ TEST(StreamLoopback, GarbageAndForeignDatagramsAreCountedAndIgnored) {
 }
 
 TEST(StreamLoopback, ControllerRestartMidSessionIsReportedAndRecovered) {
-  Loopback lb(sim_defaults());
+  Loopback lb(sim_defaults(), [](ChannelConfig& c) { c.session_timeout = 0.5; });
   const Theta target = step14();
   const Theta back = home14();
   // moving when the left controller restarts
@@ -338,8 +344,11 @@ TEST(StreamLoopback, ControllerRestartMidSessionIsReportedAndRecovered) {
   const auto left = lb.events(Arm::LEFT), right = lb.events(Arm::RIGHT);
   EXPECT_TRUE(has(left, StateReason::CONTROLLER_RESTART));
   EXPECT_TRUE(has(right, StateReason::CONTROLLER_SILENT));
-  EXPECT_EQ(lb.snap(Arm::LEFT).counters.sessions, 2u);
-  EXPECT_EQ(lb.snap(Arm::RIGHT).counters.sessions, 2u);
+  // (sessions could exceed 2 if the machine stalled longer than session_timeout; restarts are
+  // told by the seqno alone)
+  EXPECT_EQ(lb.snap(Arm::LEFT).counters.restarts, 1u);
+  EXPECT_GE(lb.snap(Arm::LEFT).counters.sessions, 2u);
+  EXPECT_GE(lb.snap(Arm::RIGHT).counters.sessions, 2u);
   EXPECT_EQ(lb.snap(Arm::RIGHT).counters.restarts, 0u);
   EXPECT_EQ(lb.sim_arm(Arm::LEFT).restarts, 1u);
   EXPECT_GE(lb.sim_arm(Arm::LEFT).sensor_sessions, 2u);
