@@ -15,6 +15,7 @@ nanobind_add_module(_core NB_STATIC
   mesh.cpp
   fem.cpp
   kinematics.cpp
-  control.cpp)
+  control.cpp
+  stream.cpp)
 target_link_libraries(_core PRIVATE pliant::core)
 install(TARGETS _core LIBRARY DESTINATION pliant)

@@ -24,5 +24,6 @@ void bind_mesh(nb::module_& m);
 void bind_fem(nb::module_& m);
 void bind_kinematics(nb::module_& m);
 void bind_control(nb::module_& m);
+void bind_stream(nb::module_& m);
 
 }  // namespace pliant::bindings

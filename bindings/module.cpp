@@ -15,4 +15,6 @@ NB_MODULE(_core, m) {
   pliant::bindings::bind_kinematics(kin);
   nb::module_ control = m.def_submodule("control", "Scenes, sensitivities, objectives and optimizers over joint angles.");
   pliant::bindings::bind_control(control);
+  nb::module_ stream = m.def_submodule("stream", "Streaming joint targets to the YuMi over ABB EGM.");
+  pliant::bindings::bind_stream(stream);
 }

@@ -7,7 +7,7 @@ package re-exports it with a Pythonic layer. Units are SI throughout (m, N, Pa, 
 from __future__ import annotations
 
 from . import _core
-from . import control, io, mesh, robots, scenes, statics
+from . import control, io, mesh, robots, scenes, statics, stream
 from .export import export_state, load_state
 from .mesh import (
     SurfaceMesh,
@@ -41,6 +41,7 @@ __all__ = [
     "robots",
     "control",
     "scenes",
+    "stream",
     "TetMesh",
     "SurfaceMesh",
     "make_box",
