@@ -178,3 +178,14 @@ def test_bad_input_is_a_clear_error(yumi, tmp_path):
     path.write_text("sphere yumi_body 0 0 0 0.1\nsphere nolink 0 0 0 0.1\n")
     with pytest.raises(ValueError, match="spheres.txt:2: unknown link 'nolink'"):
         Robot.from_urdf(yumi.source, path)
+
+
+def test_streamer_limits_and_mapping_agree_with_the_urdf(yumi):
+    # the streamer carries its own copy of the YuMi limits (it does not depend on the model)
+    from pliant import stream
+
+    np.testing.assert_allclose(stream.YUMI_LOWER, yumi.lower_limits, atol=1e-9)
+    np.testing.assert_allclose(stream.YUMI_UPPER, yumi.upper_limits, atol=1e-9)
+    np.testing.assert_allclose(stream.YUMI_MAX_VELOCITY, yumi.velocity_limits, atol=1e-9)
+    np.testing.assert_allclose(stream.YUMI_HOME, YUMI_HOME, atol=1e-12)
+    assert tuple(stream.CHAIN_TO_ABB_AXIS) == pliant.robots.YUMI_CONTROLLER_AXES
