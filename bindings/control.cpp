@@ -53,6 +53,10 @@ void bind_control(nb::module_& m) {
       .def("solve", &ShapeScene::solve, "theta"_a, nb::call_guard<nb::gil_scoped_release>(),
            "Statics at theta (rad), warm-started. Returns a StaticsSummary; failure keeps the previous state.")
       .def("solve_reference", &ShapeScene::solve_reference, nb::call_guard<nb::gil_scoped_release>())
+      .def(
+          "set_state", [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x) { s.set_state(theta, flatten(x)); },
+          "theta"_a, "positions"_a,
+          "Return exactly to an equilibrium (theta, x) this scene reached before (no solve).")
       .def_prop_ro("theta", &ShapeScene::theta)
       .def_prop_ro("theta0", &ShapeScene::theta0)
       .def_prop_ro("positions", [](const ShapeScene& s) { return to_positions(s.positions()); }, "(n, 3) m")

@@ -47,9 +47,14 @@ def make_options(method: str = "lbfgs", **options) -> OptimizerOptions:
     return o
 
 
-def minimize(scene, objective: Objective, theta_start=None, method: str = "lbfgs", **options) -> OptimizationResult:
+def minimize(scene, objective: Objective, theta_start=None, method: str = "gauss_newton", **options) -> OptimizationResult:
     """Minimise ``objective`` over the joint angles from ``theta_start`` (default: the scene's
-    current configuration). ``scene`` is a :class:`pliant.scenes.Scene` or a ShapeScene."""
+    current configuration). ``scene`` is a :class:`pliant.scenes.Scene` or a ShapeScene.
+
+    ``method``: "gauss_newton" (Levenberg-Marquardt on the sensitivity Jacobian, the default and
+    the fastest here), "lbfgs" / "bfgs" (the paper's quasi-Newton; they can stall where the
+    object is close to buckling, since x(theta) is then nearly singular), or "ipopt" (joint
+    limits and collisions as hard constraints). ``options`` set OptimizerOptions fields."""
     core = getattr(scene, "core", scene)
     theta = np.asarray(core.theta if theta_start is None else theta_start, dtype=np.float64)
     if theta.shape != core.theta.shape or not np.all(np.isfinite(theta)):
