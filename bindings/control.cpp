@@ -194,7 +194,8 @@ void bind_control(nb::module_& m) {
       m, "UserTerm",
       "Subclass in Python: call super().__init__(name, depends_on_x) and implement value(x, theta) -> float\n"
       "and gradient(x, theta) -> (dO/dx, dO/dtheta) (x flat (3n,) in m, theta (nq,) in rad), unweighted.\n"
-      "Called from the C++ optimizers (with the GIL taken for each call).")
+      "Called from the C++ optimizers (with the GIL taken for each call). A user term has no residual\n"
+      "form, so Gauss-Newton sees only its gradient: prefer lbfgs or bfgs when it dominates.")
       .def(nb::init<std::string, bool>(), "name"_a = "user_term", "depends_on_x"_a = true)
       .def("gradient", &UserTerm::gradient, "x"_a, "theta"_a);
 

@@ -93,6 +93,7 @@ class Controller:
         opts.smoothness_weight = float(smoothness_weight)
         opts.idle_wait = float(idle_wait)
         self._core = _ctl.InteractiveController(scene.core, extra, self.centerline, opts)
+        self._targets: dict[int, np.ndarray] = {}
 
     def start(self) -> "Controller":
         self._core.start()
@@ -116,17 +117,29 @@ class Controller:
 
     def set_target(self, node: int, target) -> None:
         """Add or move the target of one node (m)."""
-        self._core.set_target(int(node), np.asarray(target, dtype=np.float64).reshape(3))
+        t = np.asarray(target, dtype=np.float64).reshape(3)
+        self._core.set_target(int(node), t)
+        self._targets[int(node)] = t.copy()
 
     def set_targets(self, nodes, targets) -> None:
-        self._core.set_targets(np.asarray(nodes, dtype=np.int64).reshape(-1),
-                               np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 3))
+        """Replace all node targets: nodes (k,), targets (k, 3) m."""
+        n = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        t = np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 3)
+        self._core.set_targets(n, t)
+        self._targets = {int(i): p.copy() for i, p in zip(n, t)}
 
     def remove_target(self, node: int) -> bool:
+        self._targets.pop(int(node), None)
         return self._core.remove_target(int(node))
 
     def clear_targets(self) -> None:
         self._core.clear_targets()
+        self._targets.clear()
+
+    @property
+    def targets(self) -> dict[int, np.ndarray]:
+        """The node targets set through this controller: {node: (3,) target in m}."""
+        return {k: v.copy() for k, v in self._targets.items()}
 
     def set_centerline(self, curve) -> None:
         """Set the centre-line curve ((p, 3) points, m); an empty array clears it."""
@@ -134,7 +147,8 @@ class Controller:
 
     @property
     def state(self):
-        """The latest published ControllerState (theta, x, error, iterations, converged, ...)."""
+        """The latest published ControllerState (theta, x, error, iterations, converged, ...);
+        ``error`` (mean target distance, m) is NaN while no target is set."""
         return self._core.state()
 
     def history(self) -> np.ndarray:

@@ -62,7 +62,9 @@ def test_clear_remove_and_centerline(scene):
         assert ctl.wait_converged(10.0)
         arch_error = ctl.state.error
         ctl.set_target(5, scene.positions[5] + [0, 0, 0.005])
+        assert set(ctl.targets) == {5}
         assert ctl.remove_target(5) and not ctl.remove_target(5)
+        assert ctl.targets == {}
         ctl.set_centerline(np.zeros((0, 3)))
         ctl.clear_targets()
         assert ctl.wait_converged(10.0)
