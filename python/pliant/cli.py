@@ -40,6 +40,76 @@ def _default_bar_body(mesh_path: str | None, cells_across: int | None):
 
 
 def cmd_demo(args) -> int:
+    if args.statics:
+        return _statics_demo(args)
+    if args.cells_across is not None and args.mesh is not None:
+        raise UsageError("--mesh and --cells-across are exclusive")
+    if args.cells_across is not None and args.cells_across < 1:
+        raise UsageError("--cells-across must be >= 1")
+    if args.method not in ("gauss_newton", "lbfgs", "bfgs", "ipopt"):
+        raise UsageError(f"unknown --method {args.method!r}")
+    import numpy as np
+
+    from . import bench_control, control, scenes
+    from .mesh import load_mesh, make_bar
+
+    mesh = load_mesh(args.mesh) if args.mesh else (make_bar(args.cells_across) if args.cells_across else None)
+    t_setup = time.perf_counter()
+    scene = scenes.yumi_bar(mesh=mesh)
+    setup = time.perf_counter() - t_setup
+    centre = scene.centerline_target()
+    centre.set_curve(bench_control.s_curve(centre))
+    objective = scene.objective(centre)
+    print("pliant demo: YuMi bends the 320 mm foam bar toward an S-shaped centre-line (the paper's Fig. 5)",
+          flush=True)
+    print(f"  scene             {scene.mesh.num_nodes} nodes, {scene.mesh.num_tets} tetrahedra, "
+          f"{len(scene.core.grip_nodes)} gripped nodes, 14 joints ({setup * 1e3:.0f} ms to set up)")
+    print(f"  target            {centre.num_stations} centre-line stations, S of "
+          f"{bench_control.S_AMPLITUDE * 1e3:.0f} mm amplitude; optimizer {args.method}", flush=True)
+    r = control.minimize(scene, objective, scene.theta0, method=args.method, max_iterations=args.max_iterations)
+    report = scene.validate()
+    print(f"  status            {r.status.name}{' (' + r.message + ')' if r.message else ''}")
+    print(f"  iterations        {r.iterations} ({r.statics_solves} statics solves)")
+    print(f"  mean error        {r.history[0].error * 1e3:.2f} mm -> {r.mean_error_mm:.3f} mm")
+    print(f"  time              {r.wall_time * 1e3:.0f} ms ({bench_control.time_to_1_percent(r) * 1e3:.0f} ms "
+          "to within 1% of the final error)")
+    print(f"  check             {report}")
+    print("  joint angles (deg)")
+    deg = np.degrees(r.theta)
+    for arm, sl in (("left", slice(0, 7)), ("right", slice(7, 14))):
+        names = [n.replace("yumi_joint_", "").replace("_l", "").replace("_r", "") for n in scene.robot.joint_names[sl]]
+        print(f"    {arm:5s} " + "  ".join(f"j{n}={v:7.2f}" for n, v in zip(names, deg[sl])))
+    plot = args.plot
+    if plot:
+        _convergence_plot(r, plot)
+        print(f"  plot              {plot}")
+    if args.export:
+        scene.export(args.export, objective)
+        print(f"  exported          {args.export}")
+    return EXIT_OK if r.status.name == "CONVERGED" else EXIT_FAILED
+
+
+def _convergence_plot(result, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = [h.time for h in result.history]
+    e = [h.error * 1e3 for h in result.history]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(t, e, "o-", ms=3)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("mean centre-line error (mm)")
+    ax.set_yscale("log")
+    ax.set_title("pliant demo: convergence toward the S-curve")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _statics_demo(args) -> int:
     body = _default_bar_body(args.mesh, args.cells_across)
     mesh = body.mesh
     t0 = time.perf_counter()
@@ -90,10 +160,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    d = sub.add_parser("demo", help="solve the default bar under gravity and print a summary",
-                       description="Solve the default 320 mm foam bar under gravity, held at both ends "
-                                   "by anchor springs, and print a summary.")
+    d = sub.add_parser("demo", help="the default YuMi + bar scene bent toward an S-curve; prints a summary",
+                       description="The default scene (YuMi holding the 320 mm foam bar) and the paper's Fig. 5 "
+                                   "S-curve centre-line target: optimize the joint angles to convergence, print "
+                                   "the error, the joint angles and the time, and plot the convergence. With "
+                                   "--statics: only the bar under gravity held at both ends by anchor springs.")
     d.add_argument("--export", metavar="PATH", help="write the solved state (.npz or .vtu by suffix)")
+    d.add_argument("--plot", metavar="PATH", default="pliant-demo-convergence.png",
+                   help="convergence plot PNG (default: %(default)s; '' for none)")
+    d.add_argument("--method", default="gauss_newton", help="gauss_newton (default), lbfgs, bfgs or ipopt")
+    d.add_argument("--max-iterations", type=int, default=100, metavar="N")
+    d.add_argument("--statics", action="store_true", help="the statics-only demo (bar under gravity)")
     d.add_argument("--mesh", metavar="PATH", help="use this bar mesh (.msh, .vtu, .mesh) instead")
     d.add_argument("--cells-across", type=int, metavar="N", help="generate a bar with N cells across")
     d.set_defaults(func=cmd_demo)

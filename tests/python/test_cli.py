@@ -13,17 +13,32 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "pliant.cli", *args], capture_output=True, text=True, timeout=300)
 
 
-def test_demo_prints_the_summary():
-    r = run("demo")
+def test_demo_bends_the_bar_and_plots(tmp_path):
+    plot = tmp_path / "conv.png"
+    out = tmp_path / "demo.npz"
+    r = run("demo", "--plot", str(plot), "--export", str(out))
+    assert r.returncode == 0, r.stderr
+    for word in ("448 nodes", "1458 tetrahedra", "CONVERGED", "mean error", "joint angles (deg)", "time", "j7="):
+        assert word in r.stdout
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = pliant.load_state(out)
+    final_mm = float(r.stdout.split("mean error")[1].split("->")[1].split("mm")[0])
+    err = np.linalg.norm(data["centerline_centers"] - data["centerline_targets"], axis=1).mean() * 1e3
+    assert err == pytest.approx(final_mm, abs=2e-3)
+    assert data["theta"].shape == (14,)
+
+
+def test_statics_demo_prints_the_summary():
+    r = run("demo", "--statics")
     assert r.returncode == 0, r.stderr
     for word in ("448 nodes", "1458 tetrahedra", "CONVERGED", "Newton iterations", "residual", "max sag", "time"):
         assert word in r.stdout
 
 
 @pytest.mark.parametrize("suffix", [".npz", ".vtu"])
-def test_demo_export(tmp_path, suffix):
+def test_statics_demo_export(tmp_path, suffix):
     path = tmp_path / f"demo{suffix}"
-    r = run("demo", "--export", str(path))
+    r = run("demo", "--statics", "--export", str(path))
     assert r.returncode == 0, r.stderr
     assert path.is_file()
     if suffix == ".npz":
@@ -44,6 +59,8 @@ def test_user_mistakes_exit_2_without_traceback(tmp_path):
     bad.write_text("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 2 1 2\n")
     r = run("demo", "--mesh", str(bad))
     assert r.returncode == 2 and "Traceback" not in r.stderr and "bad.msh" in r.stderr
+    r = run("demo", "--method", "newton")
+    assert r.returncode == 2 and "unknown --method" in r.stderr
     r = run("nonsense")
     assert r.returncode == 2
 
