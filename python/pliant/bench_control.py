@@ -27,11 +27,12 @@ S_AMPLITUDE = 0.025
 METHODS = ("gauss_newton", "lbfgs", "bfgs", "ipopt")
 
 
-def s_curve(centre: control.CenterlineTarget, lift: float = 0.0) -> np.ndarray:
+def s_curve(centre: control.CenterlineTarget, lift: float = 0.0, amplitude: float = S_AMPLITUDE) -> np.ndarray:
+    """The Fig. 5 target: the bar's rest centre line plus a vertical S of ``amplitude`` (m)."""
     rest = centre.rest_centers
     s = np.linspace(0.0, 1.0, 100)
     curve = rest[0] + np.outer(s, rest[-1] - rest[0])
-    curve[:, 2] += S_AMPLITUDE * np.sin(2 * np.pi * s) + lift
+    curve[:, 2] += amplitude * np.sin(2 * np.pi * s) + lift
     return curve
 
 

@@ -134,6 +134,29 @@ def _statics_demo(args) -> int:
     return EXIT_OK if s.converged else EXIT_FAILED
 
 
+def cmd_pose(args) -> int:
+    from . import sequence
+
+    seq = sequence.load_sequence(args.sequence)
+    if not args.time_scale > 0:
+        raise UsageError("--time-scale must be positive")
+    out = args.out or f"{seq.name}-results"
+    print(f"pliant pose: {seq.name} ({len(seq.steps)} steps, {seq.duration:g} s of session"
+          f"{f', run {1 / args.time_scale:g}x faster' if args.time_scale != 1 else ''}) -> {out}/", flush=True)
+    last = [-1.0]
+
+    def progress(t, total, err):
+        if t - last[0] >= 1.0 or t >= total:
+            last[0] = t
+            e = "-" if err != err else f"{err * 1e3:.2f} mm"
+            print(f"  t = {t:5.1f} s   error {e}", flush=True)
+
+    r = sequence.run_sequence(seq, out, time_scale=args.time_scale, progress=progress)
+    e = "-" if r.final_error != r.final_error else f"{r.final_error * 1e3:.3f} mm"
+    print(f"  final error {e}; wrote joints.csv, error.csv, final.npz, final.vtu, error.png, joints.png in {out}/")
+    return EXIT_OK
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
@@ -174,6 +197,16 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--mesh", metavar="PATH", help="use this bar mesh (.msh, .vtu, .mesh) instead")
     d.add_argument("--cells-across", type=int, metavar="N", help="generate a bar with N cells across")
     d.set_defaults(func=cmd_demo)
+
+    ps = sub.add_parser("pose", help="run a posing sequence (YAML) and write its results folder",
+                        description="Run a YAML posing sequence (see pliant.sequence for the format) with the "
+                                    "interactive controller; write joint trajectory and error CSVs, the final "
+                                    "state and plots. Shipped examples: meshes/sequences/*.yaml.")
+    ps.add_argument("sequence", help="the sequence file (.yaml)")
+    ps.add_argument("--out", metavar="DIR", help="results folder (default: <name>-results)")
+    ps.add_argument("--time-scale", type=float, default=1.0, metavar="S",
+                    help="run the session's clock S times real time (0.5 = twice as fast)")
+    ps.set_defaults(func=cmd_pose)
 
     b = sub.add_parser("bench", help="run the benchmarks and print the table",
                        description="Benchmarks; numbers go to stdout and, with --csv, to a CSV file.")

@@ -1,0 +1,354 @@
+"""Posing sequences: YAML files of timed steps, run headless with the interactive controller.
+
+Format (all keys but ``steps`` optional; SI units, times in seconds from the start)::
+
+    scene: yumi_bar            # yumi_bar | yumi_frame | {bar_mesh: path/to/bar.msh}
+    optimizer: {method: gauss_newton, max_step: 0.2}   # any pliant.control.OptimizerOptions field
+    duration: 20.0             # seconds to run (default: last step + 2 s)
+    sample_period: 0.02        # s between recorded samples
+    steps:
+      - at: 0.0
+        targets:               # node targets: a node index or the node nearest a rest point
+          - {node: 120, target: [0.45, 0.0, 0.40]}
+          - {near: [0.45, 0.10, 0.35], offset: [0.0, 0.0, 0.03]}   # target = current + offset
+        ramp: 1.0              # optional: move the targets there linearly over 1 s (a drag)
+      - at: 4.0
+        centerline: [[0.45, 0.16, 0.35], [0.45, 0.0, 0.38], [0.45, -0.16, 0.35]]   # bars only
+      - at: 8.0
+        centerline: {s_curve: 0.025}   # the Fig. 5 S of that amplitude (m)
+      - at: 12.0
+        clear: true            # remove all targets
+      - at: 15.0
+        note: hold             # a marker; nothing changes
+
+Errors in the file raise :class:`SequenceError` naming the file, the line and the bad key or value.
+Running writes a results folder: ``joints.csv`` (time, 14 angles rad), ``error.csv`` (time,
+mean error mm, iterations, editing flag), ``final.npz`` and ``final.vtu`` (the solved state),
+``error.png`` (error vs time, edits shaded) and ``joints.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+__all__ = ["Sequence", "Step", "SequenceError", "load_sequence", "run_sequence", "SequenceResult"]
+
+TOP_KEYS = {"scene", "optimizer", "duration", "sample_period", "steps", "name", "stream"}
+STEP_KEYS = {"at", "targets", "ramp", "centerline", "clear", "note"}
+TARGET_KEYS = {"node", "near", "target", "offset"}
+
+
+class SequenceError(ValueError):
+    """A malformed sequence file: the message names the file, line and the offending key or value."""
+
+
+@dataclass
+class Step:
+    at: float
+    line: int
+    targets: list = field(default_factory=list)  # (node or near-point, target or None, offset or None)
+    ramp: float = 0.0
+    centerline: object = None                    # (p, 3) array, or ("s_curve", amplitude)
+    clear: bool = False
+    note: str = ""
+
+
+@dataclass
+class Sequence:
+    path: str
+    scene: object
+    optimizer: dict
+    duration: float
+    sample_period: float
+    steps: list
+    name: str
+
+
+def _err(path, node, msg):
+    line = node.start_mark.line + 1 if node is not None else 0
+    raise SequenceError(f"{path}:{line}: {msg}")
+
+
+def _py(node):
+    return yaml.safe_load(yaml.serialize(node)) if node is not None else None
+
+
+def _number(path, node, what, positive=False):
+    v = _py(node)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
+        _err(path, node, f"{what} must be a {'positive ' if positive else ''}finite number, got {v!r}")
+    return float(v)
+
+
+def _point(path, node, what):
+    v = _py(node)
+    if not isinstance(v, list) or len(v) != 3 or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                                         and np.isfinite(c) for c in v):
+        _err(path, node, f"{what} must be 3 finite numbers [x, y, z] in metres, got {v!r}")
+    return np.array(v, dtype=np.float64)
+
+
+def _mapping(path, node, what):
+    if not isinstance(node, yaml.MappingNode):
+        _err(path, node, f"{what} must be a mapping")
+    return {k.value: (k, v) for k, v in node.value}
+
+
+def _check_keys(path, items, allowed, what):
+    for key, (knode, _) in items.items():
+        if key not in allowed:
+            _err(path, knode, f"unknown key {key!r} in {what} (expected one of: {', '.join(sorted(allowed))})")
+
+
+def load_sequence(path) -> Sequence:
+    """Parse and check a sequence file. @raises SequenceError, FileNotFoundError."""
+    path = str(path)
+    text = Path(path).read_text()
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        raise SequenceError(f"{path}:{mark.line + 1 if mark else 0}: malformed YAML: {getattr(e, 'problem', e)}") from None
+    if root is None:
+        raise SequenceError(f"{path}:1: empty sequence file")
+    top = _mapping(path, root, "the sequence")
+    _check_keys(path, top, TOP_KEYS, "the sequence")
+    if "steps" not in top:
+        _err(path, root, "missing key 'steps'")
+    scene = "yumi_bar"
+    if "scene" in top:
+        sv = _py(top["scene"][1])
+        if isinstance(sv, str):
+            if sv not in ("yumi_bar", "yumi_frame"):
+                _err(path, top["scene"][1], f"unknown scene {sv!r} (yumi_bar, yumi_frame or {{bar_mesh: PATH}})")
+            scene = sv
+        elif isinstance(sv, dict) and set(sv) == {"bar_mesh"} and isinstance(sv["bar_mesh"], str):
+            mesh = Path(sv["bar_mesh"])
+            scene = {"bar_mesh": str(mesh if mesh.is_absolute() else Path(path).parent / mesh)}
+        else:
+            _err(path, top["scene"][1], f"scene must be yumi_bar, yumi_frame or {{bar_mesh: PATH}}, got {sv!r}")
+    optimizer = {"method": "gauss_newton"}
+    if "optimizer" in top:
+        ov = _py(top["optimizer"][1])
+        if not isinstance(ov, dict):
+            _err(path, top["optimizer"][1], "optimizer must be a mapping of OptimizerOptions fields")
+        from . import control
+
+        try:
+            control.make_options(**{**optimizer, **ov})
+        except (ValueError, TypeError) as e:
+            _err(path, top["optimizer"][1], f"bad optimizer options: {e}")
+        optimizer.update(ov)
+    sample_period = _number(path, top["sample_period"][1], "sample_period", True) if "sample_period" in top else 0.02
+    steps_node = top["steps"][1]
+    if not isinstance(steps_node, yaml.SequenceNode) or not steps_node.value:
+        _err(path, steps_node, "steps must be a non-empty list")
+    steps = []
+    for i, sn in enumerate(steps_node.value, start=1):
+        items = _mapping(path, sn, f"step {i}")
+        _check_keys(path, items, STEP_KEYS, f"step {i}")
+        if "at" not in items:
+            _err(path, sn, f"step {i} needs 'at' (seconds from the start)")
+        step = Step(at=_number(path, items["at"][1], f"step {i}: at"), line=sn.start_mark.line + 1)
+        if step.at < 0:
+            _err(path, items["at"][1], f"step {i}: at must be >= 0")
+        if steps and step.at < steps[-1].at:
+            _err(path, items["at"][1], f"step {i}: steps must be in time order ({step.at} < {steps[-1].at})")
+        if "targets" in items:
+            tn = items["targets"][1]
+            if not isinstance(tn, yaml.SequenceNode) or not tn.value:
+                _err(path, tn, f"step {i}: targets must be a non-empty list")
+            for t in tn.value:
+                ti = _mapping(path, t, f"a target of step {i}")
+                _check_keys(path, ti, TARGET_KEYS, f"a target of step {i}")
+                if ("node" in ti) == ("near" in ti):
+                    _err(path, t, f"step {i}: a target needs exactly one of 'node' or 'near'")
+                if ("target" in ti) == ("offset" in ti):
+                    _err(path, t, f"step {i}: a target needs exactly one of 'target' or 'offset'")
+                if "node" in ti:
+                    nv = _py(ti["node"][1])
+                    if isinstance(nv, bool) or not isinstance(nv, int) or nv < 0:
+                        _err(path, ti["node"][1], f"step {i}: node must be a node index >= 0, got {nv!r}")
+                    who = int(nv)
+                else:
+                    who = _point(path, ti["near"][1], f"step {i}: near")
+                tgt = _point(path, ti["target"][1], f"step {i}: target") if "target" in ti else None
+                off = _point(path, ti["offset"][1], f"step {i}: offset") if "offset" in ti else None
+                step.targets.append((who, tgt, off, t.start_mark.line + 1))
+        if "ramp" in items:
+            step.ramp = _number(path, items["ramp"][1], f"step {i}: ramp", True)
+            if not step.targets:
+                _err(path, items["ramp"][1], f"step {i}: ramp needs targets to move")
+        if "centerline" in items:
+            cn = items["centerline"][1]
+            cv = _py(cn)
+            if isinstance(cv, dict) and set(cv) == {"s_curve"}:
+                step.centerline = ("s_curve", _number(path, cn.value[0][1], f"step {i}: s_curve amplitude"))
+            else:
+                if not isinstance(cv, list) or len(cv) < 2:
+                    _err(path, cn, f"step {i}: centerline must be a list of >= 2 points or {{s_curve: amplitude}}")
+                step.centerline = np.array([_point(path, p, f"step {i}: centerline point") for p in cn.value])
+        if "clear" in items:
+            cv = _py(items["clear"][1])
+            if not isinstance(cv, bool):
+                _err(path, items["clear"][1], f"step {i}: clear must be true or false")
+            step.clear = cv
+        if "note" in items:
+            step.note = str(_py(items["note"][1]))
+        steps.append(step)
+    duration = _number(path, top["duration"][1], "duration", True) if "duration" in top else steps[-1].at + 2.0
+    if duration < steps[-1].at:
+        _err(path, top["duration"][1], f"duration {duration} ends before the last step at {steps[-1].at}")
+    name = str(_py(top["name"][1])) if "name" in top else Path(path).stem
+    return Sequence(path, scene, optimizer, duration, sample_period, steps, name)
+
+
+@dataclass
+class SequenceResult:
+    folder: Path
+    times: np.ndarray        #: (k,) s
+    thetas: np.ndarray       #: (k, 14) rad
+    errors: np.ndarray       #: (k,) m (NaN while no target is set)
+    editing: np.ndarray      #: (k,) bool: targets were being changed
+    final_error: float       #: m
+    scene: object
+
+
+def _build_scene(seq: Sequence):
+    from . import scenes
+    from .mesh import load_mesh
+
+    if seq.scene == "yumi_frame":
+        return scenes.yumi_frame()
+    if isinstance(seq.scene, dict):
+        return scenes.yumi_bar(mesh=load_mesh(seq.scene["bar_mesh"]))
+    return scenes.yumi_bar()
+
+
+def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None) -> SequenceResult:
+    """Run a sequence in real time (``time_scale`` < 1 runs it faster) with the interactive
+    controller, recording samples, and write the results folder."""
+    from . import bench_control, control
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scene = _build_scene(seq)
+    uses_centerline = any(s.centerline is not None for s in seq.steps)
+    if uses_centerline and scene.axis is None:
+        raise SequenceError(f"{seq.path}: centre-line steps need a bar scene, not {seq.scene!r}")
+    opts = dict(seq.optimizer)
+    method = opts.pop("method", "gauss_newton")
+    ctl = control.Controller(scene, method=method, centerline=uses_centerline, **opts)
+    rest = scene.mesh.rest_positions
+    # resolve nodes: an index, or the node nearest to a rest point
+    for s in seq.steps:
+        resolved = []
+        for who, tgt, off, line in s.targets:
+            if isinstance(who, int):
+                if who >= scene.mesh.num_nodes:
+                    raise SequenceError(f"{seq.path}:{line}: node {who} outside [0, {scene.mesh.num_nodes})")
+                node = who
+            else:
+                node = int(np.argmin(np.linalg.norm(rest - who, axis=1)))
+            resolved.append((node, tgt, off))
+        s.targets = resolved
+    times, thetas, errors, editing = [], [], [], []
+    pending = list(seq.steps)
+    ramps = []  # (node, start point, end point, t0, t1)
+    edit_windows = []
+    t0 = time.perf_counter()
+    next_sample = 0.0
+    with ctl:
+        while True:
+            t = (time.perf_counter() - t0) / time_scale
+            while pending and pending[0].at <= t:
+                s = pending.pop(0)
+                x = ctl.state.x
+                if s.clear:
+                    ctl.clear_targets()
+                    if uses_centerline:
+                        ctl.set_centerline(np.zeros((0, 3)))
+                    ramps.clear()
+                for node, tgt, off in s.targets:
+                    end = tgt if tgt is not None else x[node] + off
+                    if s.ramp > 0:
+                        startp = ctl.targets.get(node, x[node])
+                        ramps.append((node, startp, end, s.at, s.at + s.ramp))
+                    else:
+                        ctl.set_target(node, end)
+                if s.centerline is not None:
+                    if isinstance(s.centerline, tuple):
+                        curve = bench_control.s_curve(ctl.centerline, amplitude=s.centerline[1])
+                    else:
+                        curve = s.centerline
+                    ctl.set_centerline(curve)
+                edit_windows.append((s.at, s.at + max(s.ramp, 0.1)))
+            for node, a, b, ta, tb in list(ramps):
+                f = min(1.0, max(0.0, (t - ta) / (tb - ta)))
+                ctl.set_target(node, a + f * (b - a))
+                if f >= 1.0:
+                    ramps.remove((node, a, b, ta, tb))
+            if t >= next_sample:
+                st = ctl.state
+                times.append(t)
+                thetas.append(st.theta.copy())
+                errors.append(st.error)
+                editing.append(any(w0 <= t <= w1 for w0, w1 in edit_windows))
+                next_sample += seq.sample_period
+                if progress is not None:
+                    progress(t, seq.duration, st.error)
+            if t >= seq.duration:
+                break
+            time.sleep(min(0.002, seq.sample_period / 4) * time_scale)
+    res = SequenceResult(out, np.array(times), np.array(thetas), np.array(errors), np.array(editing),
+                         float(errors[-1]), scene)
+    _write_results(seq, res, ctl, edit_windows)
+    return res
+
+
+def _write_results(seq, res: SequenceResult, ctl, edit_windows) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = res.scene.robot.joint_names
+    with open(res.folder / "joints.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time_s"] + [f"{n}_rad" for n in names])
+        for t, th in zip(res.times, res.thetas):
+            w.writerow([f"{t:.6f}"] + [repr(float(v)) for v in th])
+    with open(res.folder / "error.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time_s", "mean_error_mm", "editing"])
+        for t, e, ed in zip(res.times, res.errors, res.editing):
+            w.writerow([f"{t:.6f}", "" if np.isnan(e) else repr(float(e) * 1e3), int(ed)])
+    res.scene.export(res.folder / "final.npz")
+    res.scene.export(res.folder / "final.vtu")
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for w0, w1 in edit_windows:
+        ax.axvspan(w0, w1, color="red", alpha=0.2, lw=0)
+    ax.plot(res.times, res.errors * 1e3, lw=1.2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("mean target error (mm)")
+    ax.set_title(f"{seq.name}: error (red: targets being changed)")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(res.folder / "error.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for k in range(res.thetas.shape[1]):
+        ax.plot(res.times, np.degrees(res.thetas[:, k]), lw=1, label=names[k])
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("joint angle (deg)")
+    ax.legend(ncol=4, fontsize=6)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(res.folder / "joints.png", dpi=110)
+    plt.close(fig)

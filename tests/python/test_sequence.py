@@ -1,0 +1,81 @@
+"""Posing sequences: the YAML format, its checks, and `pliant pose`."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pliant
+from pliant import sequence
+
+SEQUENCES = Path(pliant.data.meshes_dir()) / "sequences"
+
+
+def write(tmp_path, text):
+    p = tmp_path / "seq.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_shipped_sequences_parse():
+    names = sorted(p.name for p in SEQUENCES.glob("*.yaml"))
+    assert names == ["fig4_frame.yaml", "fig5_s_curve.yaml", "fig7_session.yaml"]
+    for p in SEQUENCES.glob("*.yaml"):
+        seq = sequence.load_sequence(p)
+        assert seq.steps and seq.duration >= seq.steps[-1].at
+
+
+@pytest.mark.parametrize("text, line, fragment", [
+    ("steps:\n  - at: 0\n    targts: []\n", 3, "unknown key 'targts' in step 1"),
+    ("steps:\n  - at: -1\n", 2, "at must be >= 0"),
+    ("steps:\n  - at: 1\n  - at: 0.5\n", 3, "time order"),
+    ("scene: yumi_rope\nsteps:\n  - at: 0\n", 1, "unknown scene 'yumi_rope'"),
+    ("steps:\n  - at: 0\n    targets:\n      - {node: 3, target: [0, 0]}\n", 4, "3 finite numbers"),
+    ("steps:\n  - at: 0\n    targets:\n      - {node: 3}\n", 4, "exactly one of 'target' or 'offset'"),
+    ("steps:\n  - at: 0\n    targets:\n      - {node: 1.5, target: [0, 0, 0]}\n", 4, "node must be a node index"),
+    ("optimizer: {method: newton}\nsteps:\n  - at: 0\n", 1, "unknown optimizer"),
+    ("steps: [\n", 2, "malformed YAML"),
+    ("duration: 1\nsteps:\n  - at: 5\n", 1, "ends before the last step"),
+    ("name: x\n", 1, "missing key 'steps'"),
+])
+def test_bad_files_name_the_line_and_key(tmp_path, text, line, fragment):
+    with pytest.raises(sequence.SequenceError) as info:
+        sequence.load_sequence(write(tmp_path, text))
+    msg = str(info.value)
+    assert f"seq.yaml:{line}:" in msg and fragment in msg, msg
+
+
+def test_run_writes_results_that_agree_with_the_api(tmp_path):
+    seq = sequence.load_sequence(SEQUENCES / "fig5_s_curve.yaml")
+    res = sequence.run_sequence(seq, tmp_path / "out", time_scale=0.5)
+    out = tmp_path / "out"
+    for name in ("joints.csv", "error.csv", "final.npz", "final.vtu", "error.png", "joints.png"):
+        assert (out / name).is_file(), name
+    rows = list(csv.reader(open(out / "joints.csv")))
+    assert rows[0][1:] == [f"{n}_rad" for n in res.scene.robot.joint_names]
+    last = np.array([float(v) for v in rows[-1][1:]])
+    np.testing.assert_allclose(last, res.thetas[-1])
+    errors = list(csv.reader(open(out / "error.csv")))
+    assert float(errors[-1][1]) == pytest.approx(res.final_error * 1e3, rel=1e-9)
+    data = pliant.load_state(out / "final.npz")
+    np.testing.assert_allclose(data["theta"], res.scene.theta)
+    assert res.final_error < 2e-3  # the S converges to about 0.93 mm
+    lo, hi = res.scene.robot.lower_limits, res.scene.robot.upper_limits
+    assert np.all(res.thetas >= lo) and np.all(res.thetas <= hi)
+
+
+def test_pose_command(tmp_path):
+    out = tmp_path / "res"
+    r = subprocess.run([sys.executable, "-m", "pliant.cli", "pose", str(SEQUENCES / "fig4_frame.yaml"), "--out",
+                        str(out), "--time-scale", "0.25"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "final error" in r.stdout and (out / "error.png").is_file()
+    bad = write(tmp_path, "steps:\n  - at: 0\n    clear: maybe\n")
+    r = subprocess.run([sys.executable, "-m", "pliant.cli", "pose", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "seq.yaml:3" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "pliant.cli", "pose", str(tmp_path / "none.yaml")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "none.yaml" in r.stderr
