@@ -151,7 +151,7 @@ def cmd_pose(args) -> int:
             e = "-" if err != err else f"{err * 1e3:.2f} mm"
             print(f"  t = {t:5.1f} s   error {e}", flush=True)
 
-    r = sequence.run_sequence(seq, out, time_scale=args.time_scale, progress=progress)
+    r = sequence.run_sequence(seq, out, time_scale=args.time_scale, progress=progress, stream=args.stream)
     e = "-" if r.final_error != r.final_error else f"{r.final_error * 1e3:.3f} mm"
     print(f"  final error {e}; wrote joints.csv, error.csv, final.npz, final.vtu, error.png, joints.png in {out}/")
     return EXIT_OK
@@ -206,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--out", metavar="DIR", help="results folder (default: <name>-results)")
     ps.add_argument("--time-scale", type=float, default=1.0, metavar="S",
                     help="run the session's clock S times real time (0.5 = twice as fast)")
+    ps.add_argument("--stream", metavar="TARGET",
+                    help="also stream the joint angles: 'sim' (pliant's simulated controller) or the "
+                         "controller's IP address (a real YuMi in EGM joint mode)")
     ps.set_defaults(func=cmd_pose)
 
     b = sub.add_parser("bench", help="run the benchmarks and print the table",

@@ -231,10 +231,15 @@ def _build_scene(seq: Sequence):
     return scenes.yumi_bar()
 
 
-def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None) -> SequenceResult:
+def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None, stream: str | None = None) -> SequenceResult:
     """Run a sequence in real time (``time_scale`` < 1 runs it faster) with the interactive
-    controller, recording samples, and write the results folder."""
-    from . import bench_control, control
+    controller, recording samples, and write the results folder.
+
+    ``stream``: None, ``"sim"`` (stream to pliant's simulated YuMi controller on 127.0.0.1), or a
+    controller IP address (a real YuMi running EGM joint mode; see README "Streaming to the
+    robot"). The streamed joints follow the optimizer within the streamer's velocity and
+    acceleration limits; the measured joints go to ``streamed.csv``."""
+    from . import control
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -262,54 +267,83 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None)
     pending = list(seq.steps)
     ramps = []  # (node, start point, end point, t0, t1)
     edit_windows = []
+    import contextlib
+
+    from . import stream as _stream
+
+    measured = []
+    if stream is None:
+        link = contextlib.nullcontext((None, None))
+    elif stream == "sim":
+        link = _stream.loopback()
+    else:
+        link = contextlib.nullcontext((_stream.EgmStreamer(controller_address=stream).start(), None))
     t0 = time.perf_counter()
     next_sample = 0.0
-    with ctl:
-        while True:
-            t = (time.perf_counter() - t0) / time_scale
-            while pending and pending[0].at <= t:
-                s = pending.pop(0)
-                x = ctl.state.x
-                if s.clear:
-                    ctl.clear_targets()
-                    if uses_centerline:
-                        ctl.set_centerline(np.zeros((0, 3)))
-                    ramps.clear()
-                for node, tgt, off in s.targets:
-                    end = tgt if tgt is not None else x[node] + off
-                    if s.ramp > 0:
-                        startp = ctl.targets.get(node, x[node])
-                        ramps.append((node, startp, end, s.at, s.at + s.ramp))
-                    else:
-                        ctl.set_target(node, end)
-                if s.centerline is not None:
-                    if isinstance(s.centerline, tuple):
-                        curve = bench_control.s_curve(ctl.centerline, amplitude=s.centerline[1])
-                    else:
-                        curve = s.centerline
-                    ctl.set_centerline(curve)
-                edit_windows.append((s.at, s.at + max(s.ramp, 0.1)))
-            for node, a, b, ta, tb in list(ramps):
-                f = min(1.0, max(0.0, (t - ta) / (tb - ta)))
-                ctl.set_target(node, a + f * (b - a))
-                if f >= 1.0:
-                    ramps.remove((node, a, b, ta, tb))
-            if t >= next_sample:
-                st = ctl.state
-                times.append(t)
-                thetas.append(st.theta.copy())
-                errors.append(st.error)
-                editing.append(any(w0 <= t <= w1 for w0, w1 in edit_windows))
-                next_sample += seq.sample_period
-                if progress is not None:
-                    progress(t, seq.duration, st.error)
-            if t >= seq.duration:
-                break
-            time.sleep(min(0.002, seq.sample_period / 4) * time_scale)
+    with link as (streamer, _sim), ctl:
+        try:
+            while True:
+                t = (time.perf_counter() - t0) / time_scale
+                while pending and pending[0].at <= t:
+                    _apply_step(pending.pop(0), ctl, uses_centerline, ramps, edit_windows)
+                for ramp in list(ramps):
+                    node, a, b, ta, tb = ramp
+                    f = min(1.0, max(0.0, (t - ta) / (tb - ta)))
+                    ctl.set_target(node, a + f * (b - a))
+                    if f >= 1.0:
+                        ramps.remove(ramp)
+                if t >= next_sample:
+                    st = ctl.state
+                    if streamer is not None:
+                        streamer.set_target(st.theta)
+                        measured.append((t, np.asarray(streamer.measured, dtype=np.float64).copy()))
+                    times.append(t)
+                    thetas.append(st.theta.copy())
+                    errors.append(st.error)
+                    editing.append(any(w0 <= t <= w1 for w0, w1 in edit_windows))
+                    next_sample += seq.sample_period
+                    if progress is not None:
+                        progress(t, seq.duration, st.error)
+                if t >= seq.duration:
+                    break
+                time.sleep(min(0.002, seq.sample_period / 4) * time_scale)
+        finally:
+            if streamer is not None and stream != "sim":
+                streamer.stop()
+    if measured:
+        with open(out / "streamed.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time_s"] + [f"{n}_measured_rad" for n in scene.robot.joint_names])
+            for t, m in measured:
+                w.writerow([f"{t:.6f}"] + [repr(float(v)) for v in m])
     res = SequenceResult(out, np.array(times), np.array(thetas), np.array(errors), np.array(editing),
                          float(errors[-1]), scene)
     _write_results(seq, res, ctl, edit_windows)
     return res
+
+
+def _apply_step(s: Step, ctl, uses_centerline: bool, ramps: list, edit_windows: list) -> None:
+    from . import bench_control
+
+    x = ctl.state.x
+    if s.clear:
+        ctl.clear_targets()
+        if uses_centerline:
+            ctl.set_centerline(np.zeros((0, 3)))
+        ramps.clear()
+    for node, tgt, off in s.targets:
+        end = tgt if tgt is not None else x[node] + off
+        if s.ramp > 0:
+            ramps.append((node, ctl.targets.get(node, x[node]), end, s.at, s.at + s.ramp))
+        else:
+            ctl.set_target(node, end)
+    if s.centerline is not None:
+        if isinstance(s.centerline, tuple):
+            curve = bench_control.s_curve(ctl.centerline, amplitude=s.centerline[1])
+        else:
+            curve = s.centerline
+        ctl.set_centerline(curve)
+    edit_windows.append((s.at, s.at + max(s.ramp, 0.1)))
 
 
 def _write_results(seq, res: SequenceResult, ctl, edit_windows) -> None:

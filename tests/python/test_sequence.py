@@ -67,6 +67,21 @@ def test_run_writes_results_that_agree_with_the_api(tmp_path):
     assert np.all(res.thetas >= lo) and np.all(res.thetas <= hi)
 
 
+def test_run_streams_to_the_simulated_controller(tmp_path):
+    seq = sequence.load_sequence(SEQUENCES / "fig5_s_curve.yaml")
+    res = sequence.run_sequence(seq, tmp_path / "s", time_scale=1.0, stream="sim")
+    rows = list(csv.reader(open(tmp_path / "s" / "streamed.csv")))
+    measured = np.array([[float(v) for v in r[1:]] for r in rows[1:]])
+    assert measured.shape[1] == 14 and len(measured) > 10
+    measured = measured[np.all(np.isfinite(measured), axis=1)]  # NaN until the first controller message
+    assert len(measured) > 5
+    target = res.thetas[-1]
+    # the simulated arms follow the optimizer's joint angles (speed-limited by the streamer)
+    assert np.abs(measured[-1] - target).max() < 0.5 * np.abs(measured[0] - target).max() + 1e-6
+    lo, hi = res.scene.robot.lower_limits, res.scene.robot.upper_limits
+    assert np.all(measured >= lo - 1e-9) and np.all(measured <= hi + 1e-9)
+
+
 def test_pose_command(tmp_path):
     out = tmp_path / "res"
     r = subprocess.run([sys.executable, "-m", "pliant.cli", "pose", str(SEQUENCES / "fig4_frame.yaml"), "--out",
