@@ -32,6 +32,20 @@ struct PyUserTerm : UserTerm {
 
 std::shared_ptr<const RobotModel> const_model(std::shared_ptr<RobotModel> m) { return m; }
 
+// Python owns the controller: its destructor runs with the GIL held, while the thread may be
+// waiting for the GIL inside a Python term. Release it while the thread is joined.
+struct PyInteractiveController : InteractiveController {
+  using InteractiveController::InteractiveController;
+  ~PyInteractiveController() override {
+    if (Py_IsInitialized() && PyGILState_Check()) {
+      nb::gil_scoped_release release;
+      stop();
+    } else {
+      stop();
+    }
+  }
+};
+
 }  // namespace
 
 void bind_control(nb::module_& m) {
@@ -293,13 +307,13 @@ void bind_control(nb::module_& m) {
       .def_ro("converged", &ControllerState::converged)
       .def_ro("target_version", &ControllerState::target_version);
 
-  nb::class_<InteractiveController>(m, "InteractiveController",
-                                    "Optimizer iterations in a background C++ thread while targets change.")
+  nb::class_<PyInteractiveController>(m, "InteractiveController",
+                                      "Optimizer iterations in a background C++ thread while targets change.")
       .def("__init__",
-           [](InteractiveController* self, std::shared_ptr<ShapeScene> scene,
+           [](PyInteractiveController* self, std::shared_ptr<ShapeScene> scene,
               std::vector<std::shared_ptr<ObjectiveTerm>> terms, std::shared_ptr<CenterlineTarget> centerline,
               const ControllerOptions& options) {
-             new (self) InteractiveController(std::move(scene), std::move(terms), std::move(centerline), options);
+             new (self) PyInteractiveController(std::move(scene), std::move(terms), std::move(centerline), options);
            },
            "scene"_a, "extra_terms"_a, "centerline"_a.none(), "options"_a)
       .def("start", &InteractiveController::start)
@@ -310,11 +324,11 @@ void bind_control(nb::module_& m) {
       .def("remove_target", &InteractiveController::remove_target, "node"_a)
       .def("clear_targets", &InteractiveController::clear_targets)
       .def("set_centerline", &InteractiveController::set_centerline, "curve"_a)
-      .def("state", &InteractiveController::state)
-      .def("history", &InteractiveController::history)
+      .def("state", &InteractiveController::state, nb::call_guard<nb::gil_scoped_release>())
+      .def("history", &InteractiveController::history, nb::call_guard<nb::gil_scoped_release>())
       .def("wait_converged", &InteractiveController::wait_converged, "timeout"_a,
            nb::call_guard<nb::gil_scoped_release>())
-      .def("last_error", &InteractiveController::last_error);
+      .def("last_error", &InteractiveController::last_error, nb::call_guard<nb::gil_scoped_release>());
 
   m.def(
       "reduced_value_and_gradient",

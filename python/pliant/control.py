@@ -108,6 +108,11 @@ class Controller:
     def __enter__(self) -> "Controller":
         return self.start()
 
+    def __del__(self) -> None:
+        core = getattr(self, "_core", None)
+        if core is not None and core.running:
+            core.stop()
+
     def __exit__(self, *exc) -> None:
         self.stop()
 

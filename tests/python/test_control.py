@@ -253,3 +253,58 @@ def test_frame_scene_and_centerline_s_curve():
     r = control.minimize(bar, obj, method="gauss_newton", max_iterations=50)
     assert r.mean_error_mm < 0.5 * r.history[0].error * 1e3, r.brief_report()
     assert bar.validate().ok
+
+
+def test_review_regressions(scene):
+    """Failure paths found in review: each must leave the scene consistent."""
+    import pliant.control as C
+
+    # a stiffness change invalidates the held factorization; the sensitivity follows the new K
+    sc = pliant.scenes.yumi_bar()
+    springs = [e for e in sc.core.problem.energies if e.name == "anchor_springs"][0]
+    springs.set_stiffness(3 * springs.stiffness)
+    assert sc.solve(sc.theta0 + 0.02).converged
+    S, F = sc.sensitivity(), sc.core.finite_difference_sensitivity(1e-6)
+    assert np.max(column_errors(S, F)) < 1e-5
+    # a rejected grip leaves nothing behind; solving without grips is a clear error, twice
+    mesh = pliant.make_bar(2)
+    core = C.ShapeScene(sc.robot.model, mesh, pliant.Material(), np.array([0, 0, -9.81]), 100.0, sc.theta0)
+    with pytest.raises(ValueError):
+        core.solve(sc.theta0)
+    with pytest.raises(ValueError):
+        core.solve(sc.theta0)
+    with pytest.raises(ValueError, match="already gripped"):
+        core.add_grip("g", sc.robot.link_index("gripper_l_grasp"), np.array([0, 1, 5, 5]))
+    core.add_grip("g", sc.robot.link_index("gripper_l_grasp"), np.array([0, 1]))
+    # set_state rejects a bad state without changing anything
+    theta, x = sc.theta.copy(), sc.positions.copy()
+    bad = x.copy()
+    bad[sc.mesh.tets[0, 0]] += 0.05
+    with pytest.raises(ValueError):
+        sc.core.set_state(theta, bad)
+    with pytest.raises(ValueError):
+        sc.core.set_state(np.full(14, np.nan), x)
+    np.testing.assert_array_equal(sc.theta, theta)
+    np.testing.assert_array_equal(sc.positions, x)
+    # Levenberg-Marquardt does not claim convergence when no step can be taken
+    opts = pliant.StaticsOptions()
+    opts.relative_tolerance = 1e-15  # statics can never converge: every trial fails
+    sc.core.solver.options = opts
+    obj = sc.objective(sc.node_targets([5], sc.positions[[5]] + 0.01))
+    r = control.minimize(sc, obj, method="gauss_newton", max_iterations=3)
+    assert r.status != control.OptimizerStatus.CONVERGED
+    np.testing.assert_array_equal(sc.theta, theta)
+
+
+def test_dropping_a_running_controller_with_a_python_term_does_not_hang(scene):
+    class Slow(control.UserTerm):
+        def value(self, x, theta):
+            return 0.0
+
+        def gradient(self, x, theta):
+            return np.zeros_like(x), np.zeros_like(theta)
+
+    ctl = control.Controller(scene, terms=[Slow()])
+    ctl.start()
+    ctl.set_target(3, scene.positions[3] + [0, 0, 0.01])
+    del ctl  # must stop and join without deadlocking on the GIL

@@ -19,13 +19,15 @@ void GripCoupling::add_grip(const std::string& name, int link, ConstRef<VecXi> n
     throw_out_of_range("GripCoupling.add_grip: link index ", link, " outside [0, ", robot_->num_links(), ")");
   if (nodes.size() == 0) throw_invalid("GripCoupling.add_grip: grip '", name, "' holds no nodes");
   PLIANT_CHECK_SIZE(rest_positions.rows(), nodes.size(), "GripCoupling.add_grip: rows of rest_positions");
+  std::vector<char> mine(static_cast<size_t>(num_nodes_), 0);
   for (Index k = 0; k < nodes.size(); ++k) {
     if (nodes[k] < 0 || nodes[k] >= num_nodes_)
       throw_out_of_range("GripCoupling.add_grip: node ", nodes[k], " outside [0, ", num_nodes_, ")");
-    if (gripped_[static_cast<size_t>(nodes[k])])
+    if (gripped_[static_cast<size_t>(nodes[k])] || mine[static_cast<size_t>(nodes[k])])
       throw_invalid("GripCoupling.add_grip: node ", nodes[k], " is already gripped (grip '", name, "')");
-    gripped_[static_cast<size_t>(nodes[k])] = 1;
+    mine[static_cast<size_t>(nodes[k])] = 1;
   }
+  // marked only once the whole grip is valid, so a rejected grip leaves nothing behind
   forward_kinematics(*robot_, data_, theta0);
   const Eigen::Isometry3d inv = data_.link_poses[static_cast<size_t>(link)].inverse();
   Grip g;
@@ -35,6 +37,7 @@ void GripCoupling::add_grip(const std::string& name, int link, ConstRef<VecXi> n
   g.local.resize(nodes.size(), 3);
   for (Index k = 0; k < nodes.size(); ++k) g.local.row(k) = (inv * rest_positions.row(k).transpose()).transpose();
   grips_.push_back(std::move(g));
+  for (Index k = 0; k < nodes.size(); ++k) gripped_[static_cast<size_t>(nodes[k])] = 1;
 }
 
 std::shared_ptr<AnchorSprings> GripCoupling::springs() {
@@ -58,6 +61,7 @@ std::shared_ptr<AnchorSprings> GripCoupling::springs() {
 void GripCoupling::set_theta(ConstRef<VecX> theta) {
   forward_kinematics(*robot_, data_, theta);  // checks size and finiteness
   theta_ = theta;
+  if (!springs_) return;  // targets are laid out when springs() freezes the grips
   Index row = 0;
   for (const auto& g : grips_) {
     const Eigen::Isometry3d& T = data_.link_poses[static_cast<size_t>(g.link)];
@@ -67,23 +71,25 @@ void GripCoupling::set_theta(ConstRef<VecX> theta) {
 }
 
 MatX GripCoupling::force_theta_jacobian() const {
+  const double K = stiffness();
   MatX D = MatX::Zero(3 * num_nodes_, robot_->nq());
   Mat3X J(3, robot_->nq());
   for (const auto& g : grips_)
     for (Index k = 0; k < g.nodes.size(); ++k) {
       point_jacobian(*robot_, data_, g.link, g.local.row(k).transpose(), J);
-      D.middleRows<3>(3 * g.nodes[k]) = stiffness_ * J;
+      D.middleRows<3>(3 * g.nodes[k]) = K * J;
     }
   return D;
 }
 
 VecX GripCoupling::force_theta_jacobian_transpose_times(const VecX& lambda) const {
+  const double K = stiffness();
   VecX out = VecX::Zero(robot_->nq());
   Mat3X J(3, robot_->nq());
   for (const auto& g : grips_)
     for (Index k = 0; k < g.nodes.size(); ++k) {
       point_jacobian(*robot_, data_, g.link, g.local.row(k).transpose(), J);
-      out.noalias() += stiffness_ * (J.transpose() * lambda.segment<3>(3 * g.nodes[k]));
+      out.noalias() += K * (J.transpose() * lambda.segment<3>(3 * g.nodes[k]));
     }
   return out;
 }

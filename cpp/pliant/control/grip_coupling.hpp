@@ -51,7 +51,8 @@ class GripCoupling {
   /// All gripped nodes in springs() order.
   const VecXi& nodes() const { return all_nodes_; }
   const std::vector<Grip>& grips() const { return grips_; }
-  double stiffness() const { return stiffness_; }
+  /// K (N/m): the springs' own value once they exist (someone may change it there).
+  double stiffness() const { return springs_ ? springs_->stiffness() : stiffness_; }
   const RobotModel& robot() const { return *robot_; }
   const RobotData& robot_data() const { return data_; }
 

@@ -49,7 +49,10 @@ void InteractiveController::start() {
 }
 
 void InteractiveController::stop() {
-  stop_requested_ = true;
+  {
+    std::lock_guard<std::mutex> lock(staged_mutex_);
+    stop_requested_ = true;
+  }
   wake_cv_.notify_all();
   if (thread_.joinable()) thread_.join();
   running_ = false;
@@ -91,11 +94,11 @@ void InteractiveController::clear_targets() {
 
 void InteractiveController::set_centerline(ConstRef<MatX3> curve) {
   if (!centerline_) throw_invalid("InteractiveController.set_centerline: this controller has no centre-line term");
-  if (curve.rows() > 0) {
-    CenterlineTarget probe = *centerline_;
-    probe.set_curve(curve);  // validates before anything is staged
-  }
   std::lock_guard<std::mutex> lock(staged_mutex_);
+  if (curve.rows() > 0) {
+    CenterlineTarget probe = *centerline_;  // copied under the lock apply_pending writes under
+    probe.set_curve(curve);                 // validates before anything is staged
+  }
   staged_centerline_set_ = true;
   staged_centerline_ = curve;
   ++staged_version_;
@@ -197,10 +200,15 @@ void InteractiveController::run() {
       }
     }
   } catch (const std::exception& e) {
+    // what() of a Python exception takes the GIL: call it before taking our lock
+    const std::string message = e.what();
     std::lock_guard<std::mutex> lock(state_mutex_);
-    error_ = e.what();
+    error_ = message;
   }
-  running_ = false;
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);  // no lost wake-up for wait_converged
+    running_ = false;
+  }
   state_cv_.notify_all();
 }
 

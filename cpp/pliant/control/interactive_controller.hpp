@@ -45,7 +45,7 @@ class InteractiveController {
   /// @param[in] extra_terms further objective terms (barriers, user terms), shared, not copied.
   InteractiveController(std::shared_ptr<ShapeScene> scene, std::vector<std::shared_ptr<ObjectiveTerm>> extra_terms,
                         std::shared_ptr<CenterlineTarget> centerline, const ControllerOptions& options);
-  ~InteractiveController();
+  virtual ~InteractiveController();
   InteractiveController(const InteractiveController&) = delete;
   InteractiveController& operator=(const InteractiveController&) = delete;
 

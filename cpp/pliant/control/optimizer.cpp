@@ -237,7 +237,11 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       if (longest > options_.max_step) p *= options_.max_step / longest;
       const VecX trial = problem.clamp(theta_ + p);
       const VecX step = trial - theta_;
-      if (step.cwiseAbs().maxCoeff() == 0.0) break;
+      if (step.cwiseAbs().maxCoeff() == 0.0) {  // clamped away at a bound: damp toward the gradient
+        mu_ *= nu_;
+        nu_ *= 2.0;
+        continue;
+      }
       double f;
       VecX g;
       // predicted decrease of the local quadratic model
@@ -257,8 +261,12 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       nu_ *= 2.0;
     }
     (void)theta_old;
+    (void)f_old;
     return_to_current(problem);
-    return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::LINE_SEARCH_FAILED;
+    // no accepted step: converged only if the gradient itself says so
+    mu_ = std::min(mu_, 1e16 * std::max(H.diagonal().mean(), 1e-12));
+    return g_.cwiseAbs().maxCoeff() <= options_.gradient_tolerance ? OptimizerStatus::CONVERGED
+                                                                    : OptimizerStatus::LINE_SEARCH_FAILED;
   }
 
  private:

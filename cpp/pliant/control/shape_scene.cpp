@@ -29,7 +29,7 @@ ShapeScene::ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<
 }
 
 void ShapeScene::add_grip(const std::string& name, int link, ConstRef<VecXi> nodes) {
-  if (problem_) throw std::logic_error("ShapeScene.add_grip: grips are fixed once the scene was solved");
+  if (solver_) throw std::logic_error("ShapeScene.add_grip: grips are fixed once the scene was solved");
   MatX3 rest(nodes.size(), 3);
   for (Index k = 0; k < nodes.size(); ++k) {
     if (nodes[k] < 0 || nodes[k] >= mesh_->num_nodes())
@@ -40,14 +40,20 @@ void ShapeScene::add_grip(const std::string& name, int link, ConstRef<VecXi> nod
 }
 
 void ShapeScene::ensure_built() {
-  if (problem_) return;
-  problem_ = std::make_shared<StaticsProblem>(mesh_);
-  elastic_ = std::make_shared<NeoHookeanEnergy>(mesh_, material_);
-  gravity_energy_ = std::make_shared<GravityEnergy>(*mesh_, material_.density, gravity_);
-  problem_->add_energy(elastic_);
-  problem_->add_energy(gravity_energy_);
-  problem_->add_energy(grips_.springs());
-  solver_ = std::make_unique<StaticsSolver>(problem_, options_);
+  if (solver_) return;
+  if (grips_.grips().empty()) throw_invalid("ShapeScene: add at least one grip before solving");
+  // built into locals and committed at the end, so a failure leaves the scene unbuilt
+  auto problem = std::make_shared<StaticsProblem>(mesh_);
+  auto elastic = std::make_shared<NeoHookeanEnergy>(mesh_, material_);
+  auto gravity = std::make_shared<GravityEnergy>(*mesh_, material_.density, gravity_);
+  problem->add_energy(elastic);
+  problem->add_energy(gravity);
+  problem->add_energy(grips_.springs());
+  auto solver = std::make_unique<StaticsSolver>(problem, options_);
+  problem_ = std::move(problem);
+  elastic_ = std::move(elastic);
+  gravity_energy_ = std::move(gravity);
+  solver_ = std::move(solver);
 }
 
 StaticsSummary ShapeScene::solve(ConstRef<VecX> theta) {
@@ -89,8 +95,12 @@ StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
 void ShapeScene::set_state(ConstRef<VecX> theta, ConstRef<VecX> x) {
   PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.set_state: size of theta");
   PLIANT_CHECK_SIZE(x.size(), 3 * mesh_->num_nodes(), "ShapeScene.set_state: size of x");
+  if (!theta.allFinite()) throw_invalid("ShapeScene.set_state: theta is not finite");
   ensure_built();
-  if (theta == theta_ && x == x_) return;
+  std::string why;
+  if (!problem_->is_admissible(x, &why)) throw_invalid("ShapeScene.set_state: ", why);
+  // nothing to do only if the solver, too, is still exactly there
+  if (theta == theta_ && x == x_ && solver_->positions() == x_ && grips_.theta() == theta_) return;
   restore_state(theta, x);
   solved_ = true;
 }
@@ -124,30 +134,30 @@ MatX ShapeScene::finite_difference_sensitivity(double h) {
   if (!solved_) throw std::logic_error("ShapeScene.finite_difference_sensitivity: solve the scene first");
   if (!(h > 0.0)) throw_invalid("finite_difference_sensitivity: h must be positive");
   const VecX theta = theta_, x = x_;
+  // every exit, normal or by exception, puts the scene and its solver back at (theta, x)
+  struct Restore {
+    ShapeScene& scene;
+    const VecX& theta;
+    const VecX& x;
+    ~Restore() { scene.restore_state(theta, x); }
+  } restore{*this, theta, x};
   MatX D(x.size(), theta.size());
+  auto solve_at = [&](const VecX& t) {
+    solver_->set_positions(as_positions(x));
+    grips_.set_theta(t);
+    const StaticsSummary s = solver_->solve();
+    ++statics_solves_;
+    if (!s.converged())
+      throw std::runtime_error("finite_difference_sensitivity: a perturbed statics solve failed: " + s.brief_report());
+    return VecX(solver_->positions());
+  };
   for (Index k = 0; k < theta.size(); ++k) {
     VecX tp = theta, tm = theta;
     tp[k] += h;
     tm[k] -= h;
-    solver_->set_positions(as_positions(x));
-    grips_.set_theta(tp);
-    const StaticsSummary sp = solver_->solve();
-    const VecX xp = solver_->positions();
-    solver_->set_positions(as_positions(x));
-    grips_.set_theta(tm);
-    const StaticsSummary sm = solver_->solve();
-    statics_solves_ += 2;
-    if (!sp.converged() || !sm.converged())
-      throw std::runtime_error("finite_difference_sensitivity: a perturbed statics solve failed: " +
-                               (sp.converged() ? sm : sp).brief_report());
-    D.col(k) = (xp - solver_->positions()) / (2 * h);
+    const VecX xp = solve_at(tp);
+    D.col(k) = (xp - solve_at(tm)) / (2 * h);
   }
-  // back to the state we started from, with its factorization
-  solver_->set_positions(as_positions(x));
-  grips_.set_theta(theta);
-  solver_->solve();
-  ++statics_solves_;
-  x_ = solver_->positions();
   return D;
 }
 

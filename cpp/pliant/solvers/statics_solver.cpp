@@ -293,6 +293,12 @@ StaticsSummary StaticsSolver::solve() {
   return s;
 }
 
+bool StaticsSolver::has_exact_factorization() const {
+  // also stale when a term's Hessian-affecting parameters or the pattern changed since
+  return factor_exact_ && factor_current_ && factor_revision_ == problem_->hessian_revision() &&
+         analyzed_version_ == problem_->pattern_version();
+}
+
 bool StaticsSolver::factorize_exact_hessian() {
   if (has_exact_factorization()) return true;
   ensure_pattern();
@@ -306,7 +312,9 @@ bool StaticsSolver::factorize_exact_hessian() {
 
 MatX StaticsSolver::solve_with_hessian(ConstRef<MatX> rhs) const {
   PLIANT_CHECK_SIZE(rhs.rows(), problem_->num_dofs(), "StaticsSolver.solve_with_hessian: rows of rhs");
-  if (!factor_current_) throw std::logic_error("StaticsSolver.solve_with_hessian: no factorization at the current positions");
+  if (!factor_current_ || factor_revision_ != problem_->hessian_revision() ||
+      analyzed_version_ != problem_->pattern_version())
+    throw std::logic_error("StaticsSolver.solve_with_hessian: no valid factorization at the current positions");
   MatX b = rhs;
   for (Index k = 0; k < fixed_nodes_.size(); ++k) b.middleRows<3>(3 * fixed_nodes_[k]).setZero();
   MatX y = linear_->solve(b);

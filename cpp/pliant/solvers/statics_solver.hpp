@@ -100,7 +100,7 @@ class StaticsSolver {
 
   /// Whether the held factorization is of the exact Hessian at positions() (true after a
   /// converged solve whose last iterate did not need projection or regularisation).
-  bool has_exact_factorization() const { return factor_exact_ && factor_current_; }
+  bool has_exact_factorization() const;
   /// Make sure the exact Hessian at positions() is factorized (assembling and factorizing only
   /// when it is not already). @returns false when it is not positive definite.
   bool factorize_exact_hessian();
