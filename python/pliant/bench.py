@@ -106,18 +106,19 @@ def _statics_case(cells_across: int, repeats: int) -> dict:
     }
 
 
+def run_case_in_subprocess(module_args: list[str], label: str) -> dict:
+    """Run one benchmark case as `python -m <module_args>` (so its peak memory is its own) and
+    return the JSON dict it prints last."""
+    out = subprocess.run([sys.executable, "-m", *module_args], capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"{label} failed:\n{out.stderr.strip()}")
+    print(f"  done: {label}", file=sys.stderr, flush=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def run_statics(sizes, repeats: int) -> list[dict]:
-    rows = []
-    for n in sizes:
-        out = subprocess.run(
-            [sys.executable, "-m", "pliant.bench", "--case", str(n), "--repeats", str(repeats)],
-            capture_output=True, text=True, check=False,
-        )
-        if out.returncode != 0:
-            raise RuntimeError(f"statics case {n} failed:\n{out.stderr.strip()}")
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        print(f"  done: bar {n}x{n}", file=sys.stderr, flush=True)
-    return rows
+    return [run_case_in_subprocess(["pliant.bench", "--case", str(n), "--repeats", str(repeats)], f"bar {n}x{n}")
+            for n in sizes]
 
 
 KINEMATICS_COLUMNS = [

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import resource
-import subprocess
 import sys
 import time
 
@@ -115,15 +114,10 @@ def scaling_case(cells: int) -> dict:
 
 
 def run_scaling(quick: bool = False) -> list[dict]:
-    rows = []
-    for cells in ((3, 6) if quick else (3, 6, 12)):
-        out = subprocess.run([sys.executable, "-m", "pliant.bench_control", str(cells)], capture_output=True,
-                             text=True, check=False)
-        if out.returncode != 0:
-            raise RuntimeError(f"scaling case {cells} failed:\n{out.stderr.strip()}")
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        print(f"  done: scaling {cells}x{cells}", file=sys.stderr, flush=True)
-    return rows
+    from .bench import run_case_in_subprocess
+
+    return [run_case_in_subprocess(["pliant.bench_control", str(c)], f"scaling {c}x{c}")
+            for c in ((3, 6) if quick else (3, 6, 12))]
 
 
 COLUMNS = [
