@@ -64,8 +64,9 @@ void bind_control(nb::module_& m) {
            "options"_a = StaticsOptions{})
       .def("add_grip", &ShapeScene::add_grip, "name"_a, "link"_a, "nodes"_a,
            "Grip nodes (k,) with the link at theta0 (their rest positions are held there).")
-      .def("solve", &ShapeScene::solve, "theta"_a, nb::call_guard<nb::gil_scoped_release>(),
-           "Statics at theta (rad), warm-started. Returns a StaticsSummary; failure keeps the previous state.")
+      .def("solve", &ShapeScene::solve, "theta"_a, "continuation"_a = true, nb::call_guard<nb::gil_scoped_release>(),
+           "Statics at theta (rad), warm-started; continuation=True retries a failure in 2, 4, 8, 16 steps.\n"
+           "Returns a StaticsSummary; failure keeps the previous state.")
       .def("solve_reference", &ShapeScene::solve_reference, nb::call_guard<nb::gil_scoped_release>())
       .def(
           "set_state", [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x) { s.set_state(theta, flatten(x)); },
@@ -294,7 +295,9 @@ void bind_control(nb::module_& m) {
       .def_rw("optimizer", &ControllerOptions::optimizer)
       .def_rw("smoothness_weight", &ControllerOptions::smoothness_weight)
       .def_rw("idle_wait", &ControllerOptions::idle_wait, "seconds")
-      .def_rw("history_limit", &ControllerOptions::history_limit);
+      .def_rw("history_limit", &ControllerOptions::history_limit)
+      .def_rw("interrupt_after", &ControllerOptions::interrupt_after,
+              "seconds a step may still run after the targets changed before it is given up");
 
   nb::class_<ControllerState>(m, "ControllerState")
       .def_ro("theta", &ControllerState::theta)
@@ -305,7 +308,9 @@ void bind_control(nb::module_& m) {
       .def_ro("statics_solves", &ControllerState::statics_solves)
       .def_ro("time", &ControllerState::time)
       .def_ro("converged", &ControllerState::converged)
-      .def_ro("target_version", &ControllerState::target_version);
+      .def_ro("target_version", &ControllerState::target_version)
+      .def_ro("interrupted_steps", &ControllerState::interrupted_steps,
+              "steps given up because the targets changed while they ran long");
 
   nb::class_<PyInteractiveController>(m, "InteractiveController",
                                       "Optimizer iterations in a background C++ thread while targets change.")

@@ -180,6 +180,8 @@ void bind_fem(nb::module_& m) {
   nb::enum_<StaticsStatus>(m, "StaticsStatus")
       .value("CONVERGED", StaticsStatus::CONVERGED)
       .value("MAX_ITERATIONS", StaticsStatus::MAX_ITERATIONS)
+      .value("STAGNATED", StaticsStatus::STAGNATED)
+      .value("INTERRUPTED", StaticsStatus::INTERRUPTED)
       .value("LINE_SEARCH_FAILED", StaticsStatus::LINE_SEARCH_FAILED)
       .value("LINEAR_SOLVE_FAILED", StaticsStatus::LINEAR_SOLVE_FAILED)
       .value("INVALID_START", StaticsStatus::INVALID_START)
@@ -190,6 +192,9 @@ void bind_fem(nb::module_& m) {
       .def_rw("relative_tolerance", &StaticsOptions::relative_tolerance,
               "Converged when max nodal force < relative_tolerance * reference force (weight).")
       .def_rw("max_iterations", &StaticsOptions::max_iterations)
+      .def_rw("stagnation_window", &StaticsOptions::stagnation_window,
+              "give up (STAGNATED) when, once the residual is 1000x below its start, the best residual has not\n"
+              "halved over this many iterations; 0 disables")
       .def_rw("max_line_search_steps", &StaticsOptions::max_line_search_steps)
       .def_rw("armijo", &StaticsOptions::armijo)
       .def_rw("projection", &StaticsOptions::projection)

@@ -75,12 +75,14 @@ class Controller:
             theta = ctl.state.theta                     # e.g. streamer.set_target(theta)
 
     ``centerline=True`` adds a centre-line term (bars); ``terms`` adds further objective terms.
-    The scene must not be solved by anyone else while the controller runs.
+    A step still running ``interrupt_after`` seconds after the targets changed is given up and
+    the optimizer restarts on the new targets (``state.interrupted_steps`` counts them); stop()
+    interrupts at once. The scene must not be solved by anyone else while the controller runs.
     """
 
     def __init__(self, scene, method: str = "gauss_newton", centerline: bool = False, terms=(),
                  joint_limits: bool = True, collisions: bool = True, smoothness_weight: float = 0.0,
-                 idle_wait: float = 0.02, **optimizer_options) -> None:
+                 idle_wait: float = 0.02, interrupt_after: float = 0.25, **optimizer_options) -> None:
         self.scene = scene
         extra = list(terms)
         if joint_limits:
@@ -92,6 +94,9 @@ class Controller:
         opts.optimizer = make_options(method, **optimizer_options)
         opts.smoothness_weight = float(smoothness_weight)
         opts.idle_wait = float(idle_wait)
+        if not interrupt_after >= 0:
+            raise ValueError(f"interrupt_after must be >= 0 seconds, got {interrupt_after}")
+        opts.interrupt_after = float(interrupt_after)
         self._core = _ctl.InteractiveController(scene.core, extra, self.centerline, opts)
         self._targets: dict[int, np.ndarray] = {}
 

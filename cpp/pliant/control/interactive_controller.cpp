@@ -3,6 +3,7 @@
 #include <pliant/common/errors.hpp>
 #include <pliant/common/timer.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -153,24 +154,50 @@ bool InteractiveController::wait_converged(double timeout) const {
 void InteractiveController::run() {
   Timer clock;
   const long solves0 = scene_->statics_solves();
+  // Long solves give up when stop() is called, or when the targets changed and the step has run
+  // past its budget; the step is then discarded and the optimizer restarts on the new targets.
+  double step_started = 0.0, typical_step = 0.0;
+  bool fired = false;
+  struct InterruptGuard {
+    ShapeScene& scene;
+    ~InterruptGuard() { scene.set_interrupt(nullptr); }
+  } guard{*scene_};
+  scene_->set_interrupt([&] {
+    if (stop_requested_.load()) return fired = true;
+    if (staged_version_.load() == applied_version_) return false;
+    const double budget = std::max(options_.interrupt_after, 4.0 * typical_step);
+    if (clock.seconds() - step_started > budget) fired = true;
+    return fired;
+  });
   try {
     ReducedProblem problem(*scene_, objective_);
     auto opt = make_theta_optimizer(options_.optimizer);
     bool started = false, converged = false;
-    long iterations = 0;
+    long iterations = 0, interrupted = 0;
     while (!stop_requested_.load()) {
       const long before = applied_version_;
       apply_pending();
       const bool changed = applied_version_ != before;
+      fired = false;
+      step_started = clock.seconds();
       if (changed || !started) {
         if (smoothness_) smoothness_->set_reference(scene_->theta());
         started = started ? opt->refresh(problem) : opt->start(problem, scene_->theta());
+        if (!started && fired) continue;  // try again with what is staged now (or stop)
         if (!started) throw std::runtime_error("statics failed at the controller's configuration");
         opt->reset_memory();
         converged = false;
       }
       if (!converged) {
         const OptimizerStatus s = opt->step(problem);
+        if (fired) {  // its trials were cut short: nothing learnt; the new targets come first
+          ++interrupted;
+          std::lock_guard<std::mutex> lock(state_mutex_);
+          state_.interrupted_steps = interrupted;
+          continue;
+        }
+        const double took = clock.seconds() - step_started;
+        typical_step = typical_step == 0.0 ? took : 0.8 * typical_step + 0.2 * took;
         ++iterations;
         converged = s != OptimizerStatus::MAX_ITERATIONS;  // converged, or nothing more to gain now
       }

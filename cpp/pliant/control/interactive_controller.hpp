@@ -21,6 +21,10 @@ struct ControllerOptions {
   double smoothness_weight = 0.0;  ///< w of w/2 |theta - theta_published|^2, damping jumps while dragging
   double idle_wait = 0.02;         ///< seconds to sleep when converged and nothing changed
   size_t history_limit = 100000;   ///< entries kept (oldest dropped)
+  /// A step still running this long (s; or 4x the recent typical step, if longer) when the
+  /// targets change is given up, and the optimizer restarts on the new targets: a user who
+  /// moved on should not wait for a hard line search on targets that no longer exist.
+  double interrupt_after = 0.25;
 };
 
 /// The latest published state.
@@ -34,6 +38,7 @@ struct ControllerState {
   double time = 0.0;        ///< seconds since start()
   bool converged = false;   ///< the optimizer found nothing to improve for the current targets
   long target_version = 0;  ///< increases with every change of targets
+  long interrupted_steps = 0;  ///< steps given up because the targets changed (or stop())
 };
 
 /// Interactive shape control (the GUI's engine): owns a thread that runs optimizer steps on the
@@ -88,7 +93,7 @@ class InteractiveController {
   std::map<Index, Vec3> staged_targets_;
   bool staged_centerline_set_ = false;
   MatX3 staged_centerline_;
-  long staged_version_ = 0;
+  std::atomic<long> staged_version_{0};
   long applied_version_ = -1;
 
   mutable std::mutex state_mutex_;

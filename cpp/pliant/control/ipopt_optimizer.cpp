@@ -156,7 +156,7 @@ class ThetaTnlp final : public Ipopt::TNLP {
     const VecX theta = problem_.clamp(Eigen::Map<const VecX>(x, n));
     if (!new_x && problem_.scene().solved() && theta == problem_.scene().theta()) return true;
     problem_.scene().set_state(base_theta_, base_x_);
-    return problem_.evaluate(theta, nullptr, nullptr);
+    return problem_.evaluate(theta, nullptr, nullptr, true);
   }
 
   ReducedProblem& problem_;

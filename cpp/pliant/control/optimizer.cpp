@@ -101,7 +101,7 @@ OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX&
     if (slope >= 0) continue;  // projection turned the step uphill: shorten it
     // every trial starts from the current equilibrium, so all stay on its branch
     return_to_current(problem);
-    if (!problem.evaluate(trial, &f, &g)) continue;  // statics failed there: shorter step
+    if (!problem.evaluate(trial, &f, &g, true)) continue;  // statics failed there: shorter step
     if (f <= f_ + options_.armijo * slope) {
       accept(problem, f, g);
       return OptimizerStatus::MAX_ITERATIONS;
@@ -247,7 +247,7 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       // predicted decrease of the local quadratic model
       const double predicted = -(g_.dot(step) + 0.5 * step.dot(H * step));
       return_to_current(problem);
-      if (problem.evaluate(trial, &f, &g) && f < f_) {
+      if (problem.evaluate(trial, &f, &g, true) && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
         accept(problem, f, g);
         // Nielsen's damping update: shrink mu smoothly with the gain ratio

@@ -7,9 +7,9 @@ namespace pliant {
 ReducedProblem::ReducedProblem(ShapeScene& scene, const Objective& objective)
     : scene_(scene), objective_(objective), lower_(scene.robot().lower_limits()), upper_(scene.robot().upper_limits()) {}
 
-bool ReducedProblem::evaluate(ConstRef<VecX> theta, double* f, VecX* g) {
+bool ReducedProblem::evaluate(ConstRef<VecX> theta, double* f, VecX* g, bool trial) {
   const bool at_state = scene_.solved() && theta == scene_.theta();
-  if (!at_state && !scene_.solve(theta).converged()) return false;
+  if (!at_state && !scene_.solve(theta, !trial).converged()) return false;
   if (f != nullptr) *f = value();
   if (g != nullptr) *g = gradient();
   return true;

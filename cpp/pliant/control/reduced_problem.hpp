@@ -14,8 +14,9 @@ class ReducedProblem {
 
   /// Solve statics at theta and evaluate O and, when g is given, dO/dtheta = dO/dtheta|_x +
   /// (dF/dtheta)^T H^-1 dO/dx (one adjoint back-substitution). Returns false, leaving the scene
-  /// at its previous state, when statics fails there.
-  bool evaluate(ConstRef<VecX> theta, double* f, VecX* g);
+  /// at its previous state, when statics fails there. A `trial` point (a line-search or
+  /// trust-region candidate) is solved without continuation.
+  bool evaluate(ConstRef<VecX> theta, double* f, VecX* g, bool trial = false);
   /// Gradient at the scene's current state (after a successful evaluate).
   VecX gradient();
   /// Stacked residuals and their theta-Jacobian (through dx/dtheta) at the current state.

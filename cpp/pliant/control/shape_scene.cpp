@@ -54,9 +54,15 @@ void ShapeScene::ensure_built() {
   elastic_ = std::move(elastic);
   gravity_energy_ = std::move(gravity);
   solver_ = std::move(solver);
+  solver_->set_interrupt(interrupt_);
 }
 
-StaticsSummary ShapeScene::solve(ConstRef<VecX> theta) {
+void ShapeScene::set_interrupt(std::function<bool()> interrupt) {
+  interrupt_ = std::move(interrupt);
+  if (solver_) solver_->set_interrupt(interrupt_);
+}
+
+StaticsSummary ShapeScene::solve(ConstRef<VecX> theta, bool continuation) {
   PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.solve: size of theta");
   if (!theta.allFinite()) throw_invalid("ShapeScene.solve: theta contains NaN or infinity");
   ensure_built();
@@ -65,7 +71,8 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta) {
   // a large step can leave Newton's basin: retry from the state we started from by
   // continuation, moving theta in 2, 4, ... equal steps
   // (an UNSTABLE equilibrium is not a convergence failure: smaller steps would find it again)
-  for (int pieces = 2; !s.converged() && s.status != StaticsStatus::UNSTABLE && solved_ && pieces <= kMaxContinuationPieces;
+  for (int pieces = 2; continuation && !s.converged() && s.status != StaticsStatus::UNSTABLE &&
+                       s.status != StaticsStatus::INTERRUPTED && solved_ && pieces <= kMaxContinuationPieces;
        pieces *= 2) {
     restore_state(theta_before, x_before);
     for (int k = 1; k <= pieces; ++k) {

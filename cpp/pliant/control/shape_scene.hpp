@@ -7,6 +7,7 @@
 #include <pliant/energies/neo_hookean_energy.hpp>
 #include <pliant/solvers/statics_solver.hpp>
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -27,11 +28,13 @@ class ShapeScene {
   /// Grip nodes with `link` (their rest positions are taken as held at theta0). Before the first solve.
   void add_grip(const std::string& name, int link, ConstRef<VecXi> nodes);
 
-  /// Solve statics at theta, warm-started from the current state; if Newton fails from there,
-  /// retry by continuation (theta reached in 2, 4, 8, 16 equal steps from the current state).
-  /// On failure the previous state is kept. @throws std::invalid_argument when theta has the
+  /// Solve statics at theta, warm-started from the current state; if Newton fails from there
+  /// and `continuation` is set, retry by continuation (theta reached in 2, 4, 8, 16 equal steps
+  /// from the current state). On failure the previous state is kept. Optimizers probing trial
+  /// points pass continuation = false: a failed trial is cheaper to replace by a shorter step
+  /// than to rescue (up to 30 more solves). @throws std::invalid_argument when theta has the
   /// wrong size or is not finite.
-  StaticsSummary solve(ConstRef<VecX> theta);
+  StaticsSummary solve(ConstRef<VecX> theta, bool continuation = true);
   /// The rest state solved at theta0 (the first solve); also resets to it later.
   StaticsSummary solve_reference();
 
@@ -68,6 +71,8 @@ class ShapeScene {
   GripCoupling& grips() { return grips_; }
   const GripCoupling& grips() const { return grips_; }
   StaticsSolver& solver() { ensure_built(); return *solver_; }
+  /// See StaticsSolver::set_interrupt; an interrupted solve is not retried by continuation.
+  void set_interrupt(std::function<bool()> interrupt);
   StaticsProblem& problem() { ensure_built(); return *problem_; }
   const NeoHookeanEnergy& elastic() const { return *elastic_; }
   const GravityEnergy& gravity_energy() const { return *gravity_energy_; }
@@ -88,6 +93,7 @@ class ShapeScene {
   std::shared_ptr<GravityEnergy> gravity_energy_;
   std::shared_ptr<StaticsProblem> problem_;
   std::unique_ptr<StaticsSolver> solver_;
+  std::function<bool()> interrupt_;
   VecX x_;
   bool solved_ = false;
   long statics_solves_ = 0;

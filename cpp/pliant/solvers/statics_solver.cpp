@@ -1,8 +1,10 @@
 #include "statics_solver.hpp"
 
+#include <algorithm>
 #include <pliant/common/errors.hpp>
 #include <pliant/common/timer.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -13,6 +15,8 @@ const char* to_string(StaticsStatus s) {
   switch (s) {
     case StaticsStatus::CONVERGED: return "CONVERGED";
     case StaticsStatus::MAX_ITERATIONS: return "MAX_ITERATIONS";
+    case StaticsStatus::STAGNATED: return "STAGNATED";
+    case StaticsStatus::INTERRUPTED: return "INTERRUPTED";
     case StaticsStatus::LINE_SEARCH_FAILED: return "LINE_SEARCH_FAILED";
     case StaticsStatus::LINEAR_SOLVE_FAILED: return "LINEAR_SOLVE_FAILED";
     case StaticsStatus::INVALID_START: return "INVALID_START";
@@ -30,6 +34,7 @@ bool StaticsOptions::is_valid(std::string* why) const {
     return fail("relative_tolerance must be positive");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be >= 1");
+  if (stagnation_window < 0) return fail("stagnation_window must be >= 0 (0 disables)");
   if (!(armijo > 0.0 && armijo < 0.5)) return fail("armijo must lie in (0, 0.5)");
   return true;
 }
@@ -177,6 +182,21 @@ StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
   return s;
 }
 
+namespace {
+
+// In Newton's final phase (the residual already 1000x below where it started; before that it
+// may wander while the energy drops), the best residual of the last `window` iterates is no
+// better than half the best before them.
+bool stagnated(const std::vector<double>& history, int window) {
+  const auto n = static_cast<int>(history.size());
+  if (window <= 0 || n <= window) return false;
+  const double before = *std::min_element(history.begin(), history.end() - window);
+  const double recent = *std::min_element(history.end() - window, history.end());
+  return before <= 1e-3 * history.front() && recent > 0.5 * before;
+}
+
+}  // namespace
+
 StaticsSummary StaticsSolver::solve() {
   Timer total;
   StaticsSummary s;
@@ -209,6 +229,12 @@ StaticsSummary StaticsSolver::solve() {
   for (int it = 0;; ++it) {
     s.residual = max_nodal_force(g);
     s.residual_history.push_back(s.residual);
+    if (interrupt_ && interrupt_()) {
+      s.status = StaticsStatus::INTERRUPTED;
+      s.message = "interrupted";
+      factor_current_ = factor_current_ && it == 0;
+      break;
+    }
     if (!(it == 0 && reuse)) {
       bool exact = false;
       const bool project = options_.projection == PsdProjection::ALWAYS;
@@ -240,6 +266,12 @@ StaticsSummary StaticsSolver::solve() {
     }
     if (it >= options_.max_iterations) {
       s.message = "no convergence within max_iterations";
+      break;
+    }
+    if (stagnated(s.residual_history, options_.stagnation_window)) {
+      s.status = StaticsStatus::STAGNATED;
+      s.message = "the residual stopped decreasing (the best of the last " +
+                  std::to_string(options_.stagnation_window) + " iterations did not halve it)";
       break;
     }
     VecX d;

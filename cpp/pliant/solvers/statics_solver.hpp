@@ -6,6 +6,7 @@
 #include <pliant/linalg/linear_solver.hpp>
 #include <pliant/solvers/statics_problem.hpp>
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -24,6 +25,11 @@ struct StaticsOptions {
   /// (the object's weight; see StaticsProblem::reference_force).
   double relative_tolerance = 1e-6;
   int max_iterations = 50;            ///< Newton iterations
+  /// Give up (STAGNATED) when, once the residual is 1000x below its start, the best residual has
+  /// not halved over this many iterations: Newton creeping along a flat valley (near buckling,
+  /// on the projected Hessian) rarely converges within max_iterations, and a caller probing
+  /// trial points wants to know early. 0 disables.
+  int stagnation_window = 8;
   int max_line_search_steps = 40;     ///< step halvings before giving up
   double armijo = 1e-4;               ///< sufficient-decrease constant
   PsdProjection projection = PsdProjection::AUTO;
@@ -38,6 +44,8 @@ struct StaticsOptions {
 enum class StaticsStatus {
   CONVERGED,
   MAX_ITERATIONS,       ///< not converged within max_iterations
+  STAGNATED,            ///< no progress within stagnation_window iterations (see StaticsOptions)
+  INTERRUPTED,          ///< the interrupt check (StaticsSolver::set_interrupt) asked to stop
   LINE_SEARCH_FAILED,   ///< no admissible step decreased the energy
   LINEAR_SOLVE_FAILED,  ///< the Hessian could not be factorized even regularised (e.g. unconstrained rigid motion)
   INVALID_START,        ///< the start state is not admissible (inverted element, NaN, wrong size)
@@ -94,6 +102,10 @@ class StaticsSolver {
 
   const StaticsOptions& options() const { return options_; }
   void set_options(const StaticsOptions& options);
+  /// A check called before each Newton iteration (from the solving thread); when it returns true
+  /// the solve ends as INTERRUPTED, a failure like any other. Empty: never interrupted. Lets
+  /// the interactive controller give up a long solve when the user has moved on.
+  void set_interrupt(std::function<bool()> interrupt) { interrupt_ = std::move(interrupt); }
   StaticsProblem& problem() { return *problem_; }
   const StaticsProblem& problem() const { return *problem_; }
   const LinearSolver& linear_solver() const { return *linear_; }
@@ -130,6 +142,7 @@ class StaticsSolver {
   std::uint64_t factor_revision_ = 0;
   bool factor_exact_ = false;
   bool factor_current_ = false;
+  std::function<bool()> interrupt_;
 };
 
 }  // namespace pliant

@@ -142,6 +142,47 @@ TEST(StaticsSolver, MaxIterationsIsReported) {
   EXPECT_EQ(s.residual_history.size(), 2u);
 }
 
+TEST(StaticsSolver, StagnationEndsTheSolveEarly) {
+  // a tolerance below round-off: the residual stalls at machine precision
+  BarScene scene({10, 2, 2});
+  StaticsOptions opt;
+  opt.relative_tolerance = 1e-15;
+  StaticsSolver solver(scene.problem, opt);
+  const StaticsSummary s = solver.solve();
+  EXPECT_EQ(s.status, StaticsStatus::STAGNATED) << s.brief_report();
+  EXPECT_LT(s.iterations, opt.max_iterations);
+  EXPECT_LT(s.residual, 1e-9 * scene.problem->reference_force());
+  EXPECT_NE(s.message.find("stopped decreasing"), std::string::npos);
+  opt.stagnation_window = 0;  // disabled: runs to max_iterations
+  StaticsSolver patient(scene.problem, opt);
+  EXPECT_EQ(patient.solve().status, StaticsStatus::MAX_ITERATIONS);
+}
+
+TEST(StaticsSolver, StagnationWindowLeavesConvergingSolvesAlone) {
+  BarScene scene;
+  StaticsOptions off;
+  off.stagnation_window = 0;
+  StaticsSolver with(scene.problem), without(scene.problem, off);
+  const StaticsSummary a = with.solve(), b = without.solve();
+  ASSERT_TRUE(a.converged()) << a.brief_report();
+  EXPECT_EQ(a.iterations, b.iterations);
+}
+
+TEST(StaticsSolver, InterruptEndsTheSolveAsAStatus) {
+  BarScene scene;
+  StaticsSolver solver(scene.problem);
+  int calls = 0;
+  solver.set_interrupt([&] { return ++calls > 2; });
+  const VecX start = solver.positions();
+  const StaticsSummary s = solver.solve();
+  EXPECT_EQ(s.status, StaticsStatus::INTERRUPTED) << s.brief_report();
+  EXPECT_EQ(s.iterations, 2);
+  EXPECT_TRUE(solver.positions().allFinite());
+  solver.set_interrupt(nullptr);  // cleared: the next solve runs to convergence from where it stopped
+  EXPECT_TRUE(solver.solve().converged());
+  EXPECT_GT((solver.positions() - start).norm(), 0.0);
+}
+
 TEST(StaticsSolver, OptionsAreValidated) {
   BarScene scene({4, 1, 1});
   StaticsOptions opt;
@@ -149,6 +190,9 @@ TEST(StaticsSolver, OptionsAreValidated) {
   EXPECT_THROW(StaticsSolver(scene.problem, opt), std::invalid_argument);
   opt = StaticsOptions{};
   opt.linear_solver = "nope";
+  EXPECT_THROW(StaticsSolver(scene.problem, opt), std::invalid_argument);
+  opt = StaticsOptions{};
+  opt.stagnation_window = -1;
   EXPECT_THROW(StaticsSolver(scene.problem, opt), std::invalid_argument);
 }
 
