@@ -9,7 +9,8 @@ cd "$(dirname "$0")/.."
 APT_PACKAGES=(build-essential cmake ninja-build pkg-config python3-venv python3-dev
   libeigen3-dev libsuitesparse-dev liburdfdom-dev coinor-libipopt-dev libassimp-dev
   libprotobuf-dev protobuf-compiler libgtest-dev libtinyxml-dev
-  libopenblas0-pthread)  # a fast, thread-safe BLAS for CHOLMOD's supernodal factorization
+  libopenblas0-pthread  # a fast, thread-safe BLAS for CHOLMOD's supernodal factorization
+  chromium)  # the headless browser the GUI tests drive through Playwright
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
@@ -32,7 +33,7 @@ VPY=.venv/bin/python
 
 # Python packages: build tools (the editable build runs without isolation) and test tools
 REQS=(pip "scikit-build-core>=0.10" "nanobind>=2.0" ninja "cmake>=3.18" "numpy>=1.24" "scipy>=1.10" "pytest>=7"
-  matplotlib nbclient nbformat ipykernel pyyaml)
+  matplotlib nbclient nbformat ipykernel pyyaml "viser>=1.1" "playwright>=1.40")
 stamp=.venv/.pliant-reqs
 want="$(printf '%s\n' "${REQS[@]}")"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then

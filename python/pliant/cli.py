@@ -157,6 +157,40 @@ def cmd_pose(args) -> int:
     return EXIT_OK
 
 
+def cmd_gui(args) -> int:
+    if not 0 <= args.port <= 65535:
+        raise UsageError(f"--port must be in [0, 65535], got {args.port}")
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError("--duration must be positive (seconds)")
+    if args.method not in ("gauss_newton", "lbfgs", "bfgs", "ipopt"):
+        raise UsageError(f"unknown --method {args.method!r}")
+    from . import scenes
+    from .mesh import load_mesh
+
+    if args.scene == "frame":
+        if args.mesh:
+            raise UsageError("--mesh is for the bar scene")
+        scene = scenes.yumi_frame()
+    else:
+        scene = scenes.yumi_bar(mesh=load_mesh(args.mesh) if args.mesh else None)
+    try:
+        from .gui import GuiApp
+
+        app = GuiApp(scene, host=args.host, port=args.port, method=args.method)
+    except RuntimeError as err:
+        print(f"pliant: error: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"pliant gui: {scene.name} ({scene.mesh.num_nodes} nodes, {scene.mesh.num_tets} tets), "
+          f"optimizer {args.method}", flush=True)
+    print(f"pliant gui: open {app.url} in a browser" + ("" if args.duration else "; Ctrl-C stops"), flush=True)
+    try:
+        app.serve(duration=args.duration)
+    except KeyboardInterrupt:
+        pass  # serve() has closed the app: the arms hold, the server stops
+    print("pliant gui: stopped", flush=True)
+    return EXIT_OK
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
@@ -210,6 +244,22 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also stream the joint angles: 'sim' (pliant's simulated controller) or the "
                          "controller's IP address (a real YuMi in EGM joint mode)")
     ps.set_defaults(func=cmd_pose)
+
+    g = sub.add_parser("gui", help="the browser GUI: drag the object, the robot follows",
+                       description="Serve pliant's browser GUI (viser) for the default YuMi scene: drag a point "
+                                   "of the object (or click it and drag its handle) to set targets, or drag "
+                                   "the centre-line curve; the optimizer runs continuously and can stream "
+                                   "to the simulated or real YuMi. Bound to 127.0.0.1 unless --host says "
+                                   "otherwise.")
+    g.add_argument("--scene", choices=("bar", "frame"), default="bar", help="bar (default) or frame")
+    g.add_argument("--mesh", metavar="PATH", help="a bar mesh (.msh, .vtu, .mesh) instead of the default")
+    g.add_argument("--host", default="127.0.0.1", help="address to serve on (default: %(default)s; "
+                                                         "0.0.0.0 exposes the GUI to the network)")
+    g.add_argument("--port", type=int, default=8080, help="port (default: %(default)s; the next free one "
+                                                          "if taken; 0 picks any)")
+    g.add_argument("--method", default="gauss_newton", help="optimizer: gauss_newton (default), lbfgs, bfgs, ipopt")
+    g.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: run until Ctrl-C)")
+    g.set_defaults(func=cmd_gui)
 
     b = sub.add_parser("bench", help="run the benchmarks and print the table",
                        description="Benchmarks; numbers go to stdout and, with --csv, to a CSV file.")

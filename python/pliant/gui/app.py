@@ -1,0 +1,474 @@
+"""The browser GUI (viser): the robot and the elastic object drawn live from the interactive
+controller, with handles to pose the object.
+
+Interaction (the paper's Sec. IV): drag a point of the object to pull it toward where you drop
+it (an orange handle and arrow show the target), or click a point to pin a handle there and drag
+the handle; in centre-line mode drag the orange curve's control points. Every callback only
+stages edits (see :class:`ShapingSession`); a refresh thread redraws at ``rate`` Hz from the
+controller's latest published state, so the page never waits on a solve.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+from .. import robots
+from .geometry import wxyz_from_matrix
+from .plot import render_error_trace
+from .session import ShapingSession
+from .streaming import StreamLink
+
+ORANGE = (255, 140, 0)
+RED = (220, 30, 30)
+BAR_BLUE = (90, 170, 230)
+CURRENT_LINE = (40, 90, 200)
+MODE_LABELS = {"nodes": "Node targets", "centerline": "Centre-line"}
+METHOD_LABELS = {"gauss_newton": "Levenberg-Marquardt", "lbfgs": "L-BFGS", "bfgs": "BFGS", "ipopt": "Ipopt"}
+STREAM_LABELS = {"sim": "Simulated controller", "robot": "Real YuMi"}
+
+
+def _require_viser():
+    try:
+        import viser
+    except ImportError as err:  # setup installs it; a bare pip install of pliant may not have
+        raise RuntimeError("the GUI needs viser: .venv/bin/pip install viser") from err
+    return viser
+
+
+def _rgb(rgba) -> tuple[int, int, int]:
+    c = np.clip(np.asarray(rgba, dtype=np.float64)[:3], 0.0, 1.0)
+    return tuple(int(round(v * 255)) for v in c)
+
+
+class GuiApp:
+    """A viser server showing one scene and editing its targets.
+
+    >>> app = GuiApp(pliant.scenes.yumi_bar(), port=8080)   # open http://127.0.0.1:8080
+    >>> app.serve()                                          # until Ctrl-C
+    """
+
+    def __init__(self, scene, host: str = "127.0.0.1", port: int = 8080, method: str = "gauss_newton",
+                 rate: float = 20.0, verbose: bool = False) -> None:
+        viser = _require_viser()
+        self.scene = scene
+        self.session = ShapingSession(scene, method=method)
+        self.stream = StreamLink(lambda: self.session.state().theta)
+        self._robot = robots.Robot(scene.robot.model)  # the refresh thread's own FK workspace
+        self._period = 1.0 / float(rate)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._message = ""
+        self._selected: int | None = None
+        self._drag: tuple[int, np.ndarray] | None = None  # (node, offset from grab point to target)
+        self._cp_drag: tuple[int, np.ndarray] | None = None
+        self._target_handles: dict[int, object] = {}
+        self._arrow_count = -1
+        self._last_plot = 0.0
+        self._plotted = 0
+        try:
+            self.server = viser.ViserServer(host=host, port=int(port), label="pliant", verbose=verbose)
+        except Exception:
+            self.session.close()
+            raise
+        try:
+            self._build_scene()
+            self._build_panel()
+            self.refresh()
+        except Exception:
+            self.close()
+            raise
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+
+    def start(self) -> "GuiApp":
+        """Start redrawing in a background thread (serve() does this and blocks)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._loop, daemon=True, name="pliant-gui-refresh")
+            self._thread.start()
+        return self
+
+    def serve(self, duration: float | None = None) -> None:
+        """Run until Ctrl-C (or ``duration`` seconds), then close."""
+        self.start()
+        t0 = time.monotonic()
+        try:
+            while duration is None or time.monotonic() - t0 < duration:
+                time.sleep(0.1)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop streaming (the arms hold), the controller and the server."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join()
+        self.stream.stop()
+        self.session.close()
+        self.server.stop()
+
+    def __enter__(self) -> "GuiApp":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self._period):
+            try:
+                self.refresh()
+            except Exception as err:  # keep drawing; say what went wrong
+                self._message = f"display error: {err}"
+
+    def _guard(self, fn: Callable, ordered: bool = False) -> Callable:
+        """A viser callback that reports failures in the status line instead of dying silently.
+
+        ``ordered`` callbacks (drags) run on viser's event loop, in the order the browser sent
+        them (plain ones go to a thread pool, where a drag's updates could overtake each other);
+        they only stage edits, so they never hold the loop up."""
+
+        def report(err: Exception) -> None:
+            self._message = str(err)
+            self._status.content = self._status_text(self.session.state())
+
+        if ordered:
+            async def wrapped_async(event):
+                try:
+                    fn(event)
+                except Exception as err:
+                    report(err)
+
+            return wrapped_async
+
+        def wrapped(event):
+            try:
+                fn(event)
+            except Exception as err:
+                report(err)
+
+        return wrapped
+
+    # --- the 3D scene -------------------------------------------------------------------------
+    def _build_scene(self) -> None:
+        sc = self.server.scene
+        sc.set_up_direction("+z")
+        sc.add_grid("/ground", width=1.5, height=1.5, cell_size=0.1, position=(0.3, 0.0, 0.0))
+        x = self.session.state().x
+        centre = x.mean(axis=0)
+        cam = self.server.initial_camera
+        cam.look_at = tuple(centre - np.array([0.0, 0.0, 0.05]))
+        cam.position = tuple(centre + np.array([0.5, -0.38, 0.25]))
+        cam.up = (0.0, 0.0, 1.0)
+        # robot: one frame per link carrying its visual shapes
+        self._link_frames: dict[int, object] = {}
+        for i, link in enumerate(self._robot.model.links):
+            if not link.visuals:
+                continue
+            frame = sc.add_frame(f"/robot/{link.name}", show_axes=False)
+            self._link_frames[i] = frame
+            for k, v in enumerate(link.visuals):
+                self._add_shape(f"/robot/{link.name}/visual_{k}", v)
+        s = self.session.surface
+        self._mesh = sc.add_mesh_simple("/object/surface", s.vertices(x), s.faces, color=BAR_BLUE,
+                                        flat_shading=False, side="double")
+        self._mesh_pickable = False
+        self._set_mesh_pickable(True)
+        self._gripped = sc.add_point_cloud("/object/gripped", x[self.session.gripped].astype(np.float32),
+                                           colors=RED, point_size=0.004, point_shape="circle")
+        self._targets_root = "/targets"
+        self._arrows = None
+        self._curve = None
+        self._current_line = None
+        self._cp_handles: list = []
+
+    def _set_mesh_pickable(self, pickable: bool) -> None:
+        """The object takes clicks and drags in node mode only: in centre-line mode the control
+        points inside the (see-through) bar must get them."""
+        if pickable == self._mesh_pickable:
+            return
+        if pickable:
+            self._mesh.on_click(self._guard(self._on_mesh_click))
+            self._mesh.on_drag(self._guard(self._on_mesh_drag, ordered=True))
+        else:
+            self._mesh.remove_click_callback("all")
+            self._mesh.remove_drag_callback("all")
+        self._mesh_pickable = pickable
+
+    def _add_shape(self, name: str, v) -> None:
+        sc = self.server.scene
+        T = np.asarray(v.origin)
+        pose = dict(wxyz=wxyz_from_matrix(T[:3, :3]), position=T[:3, 3])
+        color = _rgb(v.rgba)
+        size = np.asarray(v.size, dtype=np.float64)
+        kind = v.kind.name
+        if kind == "BOX":
+            sc.add_box(name, dimensions=tuple(size), color=color, **pose)
+        elif kind == "CYLINDER":
+            sc.add_cylinder(name, radius=float(size[0]), height=float(size[2]), color=color, **pose)
+        elif kind == "SPHERE":
+            sc.add_icosphere(name, radius=float(size[0]), color=color, **pose)
+        # MESH shapes would load through pliant.mesh.load_surface_mesh; pliant's YuMi uses none
+
+    # --- the panel ----------------------------------------------------------------------------
+    def _build_panel(self) -> None:
+        gui = self.server.gui
+        gui.add_markdown("**pliant** — drag a point of the object to pull it there, or click a point "
+                         "and drag its orange handle. In centre-line mode drag the curve's points.")
+        self._status = gui.add_markdown(self._status_text(self.session.state()))
+        modes = [MODE_LABELS["nodes"]] + ([MODE_LABELS["centerline"]] if self.session.has_centerline else [])
+        self._mode = gui.add_dropdown("Mode", modes, initial_value=MODE_LABELS[self.session.mode])
+        self._mode.on_update(self._guard(self._on_mode))
+        self._method = gui.add_dropdown("Optimizer", list(METHOD_LABELS.values()),
+                                        initial_value=METHOD_LABELS[self.session.method])
+        self._method.on_update(self._guard(self._on_method))
+        self._undo = gui.add_button("Undo")
+        self._undo.on_click(self._guard(lambda e: self.session.undo() or self._say("nothing to undo")))
+        self._clear = gui.add_button("Clear targets")
+        self._clear.on_click(self._guard(lambda e: self.session.clear()))
+        with gui.add_folder("Selected target"):
+            self._sel_text = gui.add_markdown("none: click the object")
+            self._sel_pos = gui.add_vector3("Target (m)", initial_value=(0.0, 0.0, 0.0), step=0.001,
+                                            disabled=True)
+            self._sel_pos.on_update(self._guard(self._on_selected_moved))
+            self._sel_remove = gui.add_button("Remove target", disabled=True)
+            self._sel_remove.on_click(self._guard(self._on_remove_selected))
+        gui.add_markdown("**Mean target error** (shaded: while you edit)")
+        self._plot = gui.add_image(render_error_trace([], []), format="png")
+        self.plot_updates = 0
+        with gui.add_folder("Robot streaming (EGM)"):
+            self._stream_to = gui.add_dropdown("Stream to", list(STREAM_LABELS.values()),
+                                               initial_value=STREAM_LABELS["sim"])
+            self._stream_address = gui.add_text("Controller IP", initial_value="192.168.125.1")
+            self._stream_start = gui.add_button("Start streaming")
+            self._stream_start.on_click(self._guard(self._on_stream_start))
+            self._stream_stop = gui.add_button("Stop streaming", disabled=True)
+            self._stream_stop.on_click(self._guard(self._on_stream_stop))
+            self._stream_status = gui.add_markdown("not streaming")
+
+    def _say(self, message: str) -> None:
+        self._message = message
+
+    def _status_text(self, st) -> str:
+        err = "no target" if not np.isfinite(st.error) else f"{st.error * 1e3:.2f} mm"
+        busy = "switching optimizer…" if self.session.switching else ("converged" if st.converged else "optimizing")
+        lines = [f"error **{err}** · {busy} · {st.iterations} iterations, {st.statics_solves} solves"]
+        problem = self.session.error_message or self._message
+        if problem:
+            lines.append(f"⚠ {problem}")
+        return "  \n".join(lines)
+
+    # --- callbacks (viser's thread pool) ------------------------------------------------------
+    def _on_mesh_click(self, event) -> None:
+        if self.session.mode != "nodes":
+            self._say("switch to node-target mode to pin points")
+            return
+        hit = self.session.pick(event.ray_origin, event.ray_direction)
+        if hit is None:
+            return
+        node, _ = hit
+        if node not in self.session.targets:
+            self.session.add_target(node)
+        self._select(node)
+        self._message = ""
+
+    def _on_mesh_drag(self, event) -> None:
+        if event.phase == "start":
+            if self.session.mode != "nodes":
+                self._drag = None
+                return
+            x = self.session.state().x
+            node = self.session.surface.nearest_node(x, event.start_position)
+            targets = self.session.targets
+            anchor = targets[node] if node in targets else x[node]
+            self._drag = (node, np.asarray(anchor) - np.asarray(event.start_position))
+            self.session.add_target(node, anchor)
+            self._select(node)
+        elif self._drag is not None:
+            node, offset = self._drag
+            self.session.move_target(node, np.asarray(event.end_position) + offset)
+            if event.phase == "end":
+                self._drag = None
+
+    def _on_handle_drag(self, node: int, event) -> None:
+        if event.phase == "start":
+            self.session.begin_edit()
+            self._drag = (node, self.session.targets[node] - np.asarray(event.start_position))
+            self._select(node)
+        elif self._drag is not None and self._drag[0] == node:
+            self.session.move_target(node, np.asarray(event.end_position) + self._drag[1])
+            if event.phase == "end":
+                self._drag = None
+
+    def _on_control_point_drag(self, index: int, event) -> None:
+        if event.phase == "start":
+            self.session.begin_edit()
+            cp = self.session.control_points[index]
+            self._cp_drag = (index, cp - np.asarray(event.start_position))
+        elif self._cp_drag is not None and self._cp_drag[0] == index:
+            self.session.move_control_point(index, np.asarray(event.end_position) + self._cp_drag[1])
+            if event.phase == "end":
+                self._cp_drag = None
+
+    def _on_mode(self, event) -> None:
+        if event.client is None:  # our own display update (undo, clear), not the user
+            return
+        mode = next(k for k, v in MODE_LABELS.items() if v == self._mode.value)
+        self.session.set_mode(mode)
+
+    def _on_method(self, event) -> None:
+        if event.client is None:
+            return
+        method = next(k for k, v in METHOD_LABELS.items() if v == self._method.value)
+        self.session.set_method(method)
+
+    def _select(self, node: int | None) -> None:
+        self._selected = node
+        targets = self.session.targets
+        if node is None or node not in targets:
+            self._selected = None
+            self._sel_text.content = "none: click the object"
+            self._sel_pos.disabled = self._sel_remove.disabled = True
+        else:
+            self._sel_text.content = f"node **{node}**"
+            shown = np.asarray(self._sel_pos.value, dtype=np.float64)
+            if not np.allclose(shown, targets[node], rtol=0.0, atol=5e-4):
+                self._sel_pos.value = tuple(float(v) for v in targets[node])
+            self._sel_pos.disabled = self._sel_remove.disabled = False
+
+    def _on_selected_moved(self, event) -> None:
+        node = self._selected
+        if event.client is None or node is None:
+            return
+        p = np.asarray(self._sel_pos.value, dtype=np.float64)
+        current = self.session.targets.get(node)
+        if current is None or np.allclose(p, current, rtol=0.0, atol=1e-9):
+            return  # the echo of our own display update, not an edit
+        self.session.begin_edit()
+        self.session.move_target(node, p)
+
+    def _on_remove_selected(self, event) -> None:
+        if self._selected is not None:
+            self.session.remove_target(self._selected)
+            self._select(None)
+
+    def _on_stream_start(self, event) -> None:
+        kind = next(k for k, v in STREAM_LABELS.items() if v == self._stream_to.value)
+        self.stream.start(kind, self._stream_address.value.strip())
+        self._stream_start.disabled, self._stream_stop.disabled = True, False
+
+    def _on_stream_stop(self, event) -> None:
+        self.stream.stop()
+        self._stream_start.disabled, self._stream_stop.disabled = False, True
+
+    # --- drawing (the refresh thread) ---------------------------------------------------------
+    def refresh(self) -> None:
+        """Redraw everything from the controller's latest state (called at ``rate`` Hz)."""
+        session = self.session
+        st = session.state()
+        session.sample()
+        x = np.asarray(st.x)
+        poses = self._robot.forward_kinematics(st.theta)
+        targets = session.targets
+        with self.server.atomic():
+            for i, frame in self._link_frames.items():
+                frame.position = poses[i, :3, 3]
+                frame.wxyz = wxyz_from_matrix(poses[i, :3, :3])
+            self._mesh.vertices = session.surface.vertices(x)
+            self._gripped.points = x[session.gripped].astype(np.float32)
+            self._draw_targets(x, targets)
+            self._draw_centerline(x)
+            self._status.content = self._status_text(st)
+            now = time.monotonic()
+            tr = session.trace
+            if now - self._last_plot > 0.5 and len(tr.times) != self._plotted:
+                self._last_plot, self._plotted = now, len(tr.times)
+                self._plot.image = render_error_trace(tr.times, tr.errors_mm, tr.changes)
+                self.plot_updates += 1
+            self._draw_stream_status()
+            if self._mode.value != MODE_LABELS[session.mode]:  # undo or clear changed the mode
+                self._mode.value = MODE_LABELS[session.mode]
+            if self._selected is not None:
+                self._select(self._selected)  # follows drags, undo and removal
+
+    def _draw_targets(self, x: np.ndarray, targets: dict[int, np.ndarray]) -> None:
+        sc = self.server.scene
+        for node in [n for n in self._target_handles if n not in targets]:
+            self._target_handles.pop(node).remove()
+        for node, p in targets.items():
+            h = self._target_handles.get(node)
+            if h is None:
+                h = sc.add_icosphere(f"{self._targets_root}/node_{node}", radius=0.006, color=ORANGE,
+                                     position=p)
+                h.on_click(self._guard(lambda e, n=node: self._select(n)))
+                h.on_drag(self._guard(lambda e, n=node: self._on_handle_drag(n, e), ordered=True))
+                self._target_handles[node] = h
+            else:
+                h.position = p
+        n = len(targets)
+        if n != self._arrow_count:
+            if self._arrows is not None:
+                self._arrows.remove()
+                self._arrows = None
+            self._arrow_count = n
+        if n == 0:
+            return
+        pts = np.stack([np.stack([x[k], p]) for k, p in targets.items()]).astype(np.float32)
+        if self._arrows is None:
+            self._arrows = sc.add_arrows(f"{self._targets_root}/arrows", pts, colors=ORANGE,
+                                         shaft_radius=0.0015, head_radius=0.004, head_length=0.008)
+        else:
+            self._arrows.points = pts
+
+    def _draw_centerline(self, x: np.ndarray) -> None:
+        if not self.session.has_centerline:
+            return
+        sc = self.server.scene
+        active = self.session.mode == "centerline"
+        current = self.session.centerline_now(x)
+        if self._current_line is None:
+            self._current_line = sc.add_spline_catmull_rom("/centerline/current", points=current,
+                                                           color=CURRENT_LINE, thickness=0.002)
+        else:
+            self._current_line.points = current
+        self._current_line.visible = active
+        cps = self.session.control_points
+        curve = self.session.curve()
+        if self._curve is None:
+            self._curve = sc.add_spline_catmull_rom("/centerline/target", points=curve, color=ORANGE,
+                                                    thickness=0.003)
+            for i, p in enumerate(cps):
+                h = sc.add_icosphere(f"/centerline/point_{i}", radius=0.01, color=ORANGE, position=p)
+                h.on_drag(self._guard(lambda e, i=i: self._on_control_point_drag(i, e), ordered=True))
+                self._cp_handles.append(h)
+        else:
+            self._curve.points = curve
+            for h, p in zip(self._cp_handles, cps):
+                h.position = p
+        self._curve.visible = active
+        for h in self._cp_handles:
+            h.visible = active
+        opacity = 0.4 if active else None  # the target curve runs inside the bar: see through it
+        if self._mesh.opacity != opacity:
+            self._mesh.opacity = opacity
+        self._set_mesh_pickable(not active)
+
+    def _draw_stream_status(self) -> None:
+        s = self.stream.status()
+        if not s["active"]:
+            text = "not streaming" + (f"  \n⚠ {s['error']}" if s["error"] else "")
+            self._stream_start.disabled, self._stream_stop.disabled = False, True
+        else:
+            arms = ", ".join(f"{arm} **{state}**" for arm, state in s["arms"].items())
+            text = f"{STREAM_LABELS[s['kind']]}: {arms}  \npackets in {s['packets_in']}, out {s['packets_out']}"
+            if s["measured"] is not None:
+                lag = np.degrees(np.max(np.abs(s["measured"] - self.session.state().theta)))
+                text += f"  \nmeasured joints within {lag:.1f}° of the optimizer"
+            if s["error"]:
+                text += f"  \n⚠ {s['error']}"
+        self._stream_status.content = text

@@ -1,0 +1,312 @@
+"""What the user is editing in the GUI, independent of how it is drawn: node targets, the
+centre-line control points, undo, the optimizer choice and the error trace, on top of an
+interactive :class:`~pliant.control.Controller` that keeps optimizing in its own C++ thread.
+
+Every method returns at once: edits are staged into the controller (which picks them up between
+iterations) and switching the optimizer happens in a helper thread, so a browser callback never
+waits on a statics solve.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import control
+from .geometry import Surface, catmull_rom
+
+MODES = ("nodes", "centerline")
+
+
+@dataclass
+class Edit:
+    """One undoable state of what the user asked for."""
+
+    mode: str
+    targets: dict[int, np.ndarray]
+    control_points: np.ndarray | None
+
+
+@dataclass
+class Trace:
+    """The mean target error over wall time since the session started, and when targets changed."""
+
+    times: list[float] = field(default_factory=list)
+    errors_mm: list[float] = field(default_factory=list)
+    changes: list[float] = field(default_factory=list)
+    limit: int = 4000
+
+    def add(self, t: float, error_m: float) -> None:
+        if np.isfinite(error_m):
+            self.times.append(t)
+            self.errors_mm.append(error_m * 1e3)
+            if len(self.times) > self.limit:
+                del self.times[0], self.errors_mm[0]
+
+
+class ShapingSession:
+    """Targets for one scene and the controller that chases them.
+
+    ``method`` is one of :data:`pliant.control.METHODS`. ``num_control_points`` control points
+    describe the centre-line curve (bars only); they start on the bar's current centre-line.
+    """
+
+    def __init__(self, scene, method: str = "gauss_newton", num_control_points: int = 7,
+                 undo_limit: int = 100) -> None:
+        if method not in control.METHODS:
+            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(control.METHODS)}")
+        self.scene = scene
+        self.surface = Surface(scene.mesh)
+        self.gripped = np.unique(np.asarray(scene.core.grip_nodes, dtype=np.int64))
+        self.has_centerline = scene.axis is not None
+        self._lock = threading.RLock()
+        self._method = method
+        self._mode = "nodes"
+        self._targets: dict[int, np.ndarray] = {}
+        self._undo: list[Edit] = []
+        self._undo_limit = int(undo_limit)
+        self._control_points: np.ndarray | None = None
+        self._num_control_points = max(2, int(num_control_points))
+        self._switching: threading.Thread | None = None
+        self._error: str | None = None
+        self.trace = Trace()
+        self._t0 = time.monotonic()
+        self._ctl = self._make_controller(method)
+        self._ctl.start()
+        self._last_state = self._ctl.state
+
+    # --- controller ---------------------------------------------------------------------------
+    def _make_controller(self, method: str) -> control.Controller:
+        return control.Controller(self.scene, method=method, centerline=self.has_centerline)
+
+    def _push_to(self, ctl: control.Controller) -> None:
+        """Give a controller everything the user asked for (called with the lock held)."""
+        nodes = np.fromiter(self._targets.keys(), dtype=np.int64, count=len(self._targets))
+        pts = np.array([self._targets[int(n)] for n in nodes]).reshape(-1, 3)
+        ctl.set_targets(nodes, pts)
+        if self.has_centerline:
+            ctl.set_centerline(self.curve() if self._mode == "centerline" else np.zeros((0, 3)))
+
+    @property
+    def method(self) -> str:
+        return self._method
+
+    @property
+    def switching(self) -> bool:
+        t = self._switching
+        return t is not None and t.is_alive()
+
+    def set_method(self, method: str) -> None:
+        """Switch the optimizer. The old controller finishes its iteration and stops in a helper
+        thread; the new one starts from the joint angles it reached, with the same targets."""
+        if method not in control.METHODS:
+            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(control.METHODS)}")
+        with self._lock:
+            if method == self._method:
+                return
+            self._method = method
+            previous = self._switching
+        self._switching = threading.Thread(target=self._switch, args=(method, previous), daemon=True,
+                                           name="pliant-gui-switch")
+        self._switching.start()
+
+    def _switch(self, method: str, previous: threading.Thread | None) -> None:
+        if previous is not None:
+            previous.join()
+        old = self._ctl
+        try:
+            old.stop()
+            new = self._make_controller(method)
+            with self._lock:
+                self._push_to(new)
+                new.start()
+                self._ctl = new
+                self._error = None
+        except Exception as err:  # a failed switch is reported in the GUI; the old state stays shown
+            self._error = f"switching to {method} failed: {err}"
+
+    def close(self) -> None:
+        t = self._switching
+        if t is not None:
+            t.join()
+        self._ctl.stop()
+
+    # --- reading ------------------------------------------------------------------------------
+    def state(self):
+        """The latest ControllerState (theta, x, error, iterations, converged, ...)."""
+        try:
+            self._last_state = self._ctl.state
+        except Exception as err:  # a stopped or failed controller keeps its last published state
+            self._error = str(err)
+        return self._last_state
+
+    @property
+    def error_message(self) -> str | None:
+        return self._error
+
+    def sample(self) -> None:
+        """Append the current error to the trace (the GUI calls this at its refresh rate)."""
+        self.trace.add(time.monotonic() - self._t0, self.state().error)
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    @property
+    def targets(self) -> dict[int, np.ndarray]:
+        with self._lock:
+            return {k: v.copy() for k, v in self._targets.items()}
+
+    @property
+    def control_points(self) -> np.ndarray:
+        """(k, 3) centre-line control points (m); they start on the bar's current centre-line."""
+        with self._lock:
+            if self._control_points is None:
+                self._control_points = self._initial_control_points()
+            return self._control_points.copy()
+
+    def curve(self) -> np.ndarray:
+        """The centre-line target curve: a Catmull-Rom spline through the control points."""
+        return catmull_rom(self.control_points)
+
+    def centerline_now(self, x=None) -> np.ndarray:
+        """(stations, 3) centre-line of the object at positions x (default: the latest state)."""
+        return np.asarray(self._ctl.centerline.centers(self.state().x if x is None else x), dtype=np.float64)
+
+    def _initial_control_points(self) -> np.ndarray:
+        centers = self.centerline_now()
+        pick = np.linspace(0, len(centers) - 1, self._num_control_points).round().astype(int)
+        return centers[pick].copy()
+
+    # --- editing ------------------------------------------------------------------------------
+    def _checkpoint(self) -> None:
+        self._undo.append(Edit(self._mode, {k: v.copy() for k, v in self._targets.items()},
+                               None if self._control_points is None else self._control_points.copy()))
+        if len(self._undo) > self._undo_limit:
+            del self._undo[0]
+
+    def _changed(self) -> None:
+        changes = self.trace.changes
+        changes.append(time.monotonic() - self._t0)
+        if len(changes) > 4 * self.trace.limit:  # a long session of drags: keep the recent ones
+            del changes[: len(changes) // 2]
+
+    @staticmethod
+    def _point(p) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"a target must be a finite point (m), got {p.tolist()}")
+        return p
+
+    def pick(self, origin, direction):
+        """The surface node a ray (from a click) hits first, with the hit point, or None."""
+        return self.surface.pick(self.state().x, origin, direction)
+
+    def node_position(self, node: int) -> np.ndarray:
+        return np.asarray(self.state().x[int(node)], dtype=np.float64)
+
+    def add_target(self, node: int, target=None) -> None:
+        """Create a target for a node (default: where the node is now) as one undoable edit."""
+        node = int(node)
+        if not 0 <= node < self.scene.mesh.num_nodes:
+            raise ValueError(f"node {node} outside [0, {self.scene.mesh.num_nodes})")
+        p = self.node_position(node) if target is None else self._point(target)
+        with self._lock:
+            self._checkpoint()
+            self._set_mode("nodes")
+            self._targets[node] = p
+            self._ctl.set_target(node, p)
+            self._changed()
+
+    def begin_edit(self) -> None:
+        """Mark the start of a drag: undo returns to the state before it."""
+        with self._lock:
+            self._checkpoint()
+
+    def move_target(self, node: int, target) -> None:
+        """Move an existing target (while dragging: no undo step of its own)."""
+        p = self._point(target)
+        with self._lock:
+            if int(node) not in self._targets:
+                raise KeyError(f"node {node} has no target")
+            self._targets[int(node)] = p
+            self._ctl.set_target(int(node), p)
+            self._changed()
+
+    def remove_target(self, node: int) -> bool:
+        with self._lock:
+            if int(node) not in self._targets:
+                return False
+            self._checkpoint()
+            del self._targets[int(node)]
+            self._ctl.remove_target(int(node))
+            self._changed()
+            return True
+
+    def move_control_point(self, index: int, point) -> None:
+        """Move one centre-line control point (switches to centre-line mode)."""
+        p = self._point(point)
+        with self._lock:
+            cps = self.control_points
+            if not 0 <= int(index) < len(cps):
+                raise IndexError(f"control point {index} outside [0, {len(cps)})")
+            cps[int(index)] = p
+            self._control_points = cps
+            self._set_mode("centerline")
+            self._ctl.set_centerline(self.curve())
+            self._changed()
+
+    def set_mode(self, mode: str) -> None:
+        """'nodes' (node targets) or 'centerline' (the curve; bars only), as one undoable edit.
+        Entering a mode clears what the other one asked for."""
+        with self._lock:
+            if mode == self._mode:
+                return
+            self._checkpoint()
+            self._set_mode(mode)
+            self._changed()
+
+    def _set_mode(self, mode: str) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+        if mode == "centerline" and not self.has_centerline:
+            raise ValueError(f"scene {self.scene.name!r} has no bar axis, so no centre-line mode")
+        if mode == self._mode:
+            return
+        self._mode = mode
+        if mode == "centerline":
+            self._targets.clear()
+            self._ctl.clear_targets()
+            self._ctl.set_centerline(self.curve())
+        else:
+            self._ctl.set_centerline(np.zeros((0, 3)))
+
+    def clear(self) -> None:
+        """Remove every target and the curve (undoable); the controller then holds its pose."""
+        with self._lock:
+            self._checkpoint()
+            self._targets.clear()
+            self._ctl.clear_targets()
+            if self.has_centerline:
+                self._control_points = None  # back on the bar's centre-line next time
+                self._ctl.set_centerline(np.zeros((0, 3)))
+            self._mode = "nodes"
+            self._changed()
+
+    def undo(self) -> bool:
+        """Return to the state before the last edit; False when there is nothing to undo."""
+        with self._lock:
+            if not self._undo:
+                return False
+            e = self._undo.pop()
+            self._mode, self._targets, self._control_points = e.mode, e.targets, e.control_points
+            self._push_to(self._ctl)
+            self._changed()
+            return True
+
+    @property
+    def can_undo(self) -> bool:
+        return bool(self._undo)

@@ -1,0 +1,402 @@
+"""The browser GUI: its geometry and editing session directly, `pliant gui` as a command, and the
+page itself in a real headless Chromium (Debian's, driven by Playwright), where every edit goes
+through the GUI's own browser handlers: drags on the canvas, clicks on the panel's buttons."""
+
+from __future__ import annotations
+
+import io
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from pliant import scenes
+from pliant.gui import GuiApp, ShapingSession, StreamLink
+from pliant.gui.geometry import Surface, catmull_rom, wxyz_from_matrix
+
+
+def wait_for(predicate, timeout=20.0, poll=0.05):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return predicate()
+
+
+# --- geometry ---------------------------------------------------------------------------------
+def test_catmull_rom_passes_through_its_control_points():
+    P = np.array([[0, 0, 0], [0.1, 0.05, 0], [0.2, -0.02, 0.01], [0.3, 0, 0]], dtype=float)
+    c = catmull_rom(P, samples_per_segment=8)
+    assert c.shape == (3 * 8 + 1, 3)
+    np.testing.assert_allclose(c[::8], P, atol=1e-15)
+    line = catmull_rom(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], dtype=float), 10)
+    np.testing.assert_allclose(line[:, 1:], 0.0, atol=1e-15)
+    assert np.all(np.diff(line[:, 0]) > 0)  # no overshoot at the ends with reflected end points
+    with pytest.raises(ValueError, match="at least 2"):
+        catmull_rom(P[:1])
+
+
+def test_quaternion_of_rotation_matrices():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        w, x, y, z = q
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        got = wxyz_from_matrix(R)
+        assert abs(abs(got @ q) - 1.0) < 1e-12  # q and -q are the same rotation
+
+
+def test_surface_picking():
+    scene = scenes.yumi_bar()
+    s = Surface(scene.mesh)
+    x = scene.positions
+    assert set(s.nodes) <= set(range(scene.mesh.num_nodes)) and s.faces.max() < len(s.nodes)
+    top = int(s.nodes[np.argmax(x[s.nodes, 2] - 0.01 * np.abs(x[s.nodes, 0] - x[:, 0].mean()))])
+    hit = s.pick(x, x[top] + [0, 0, 0.3], [0, 0, -1])
+    assert hit is not None
+    node, point = hit
+    assert np.linalg.norm(x[node] - x[top]) < 0.011  # a node of the face right under the ray
+    assert point[2] <= x[top, 2] + 1e-9
+    assert s.pick(x, x[top] + [0, 0, 0.3], [0, 0, 1]) is None  # pointing away
+    assert s.pick(x, [0, 0, 0], [np.nan, 0, 0]) is None
+    assert s.pick(x, [0, 0, 0], [0, 0, 0]) is None
+
+
+def test_error_plot_image():
+    from pliant.gui.plot import edit_spans, render_error_trace
+
+    assert edit_spans([1.0, 1.1, 1.2, 3.0, 3.05]) == [(1.0, 1.2), (3.0, 3.05)]
+    assert edit_spans([]) == []
+    t = np.linspace(0, 10, 200)
+    img = render_error_trace(t, 5 + 4 * np.sin(t), changes=[2.0, 2.1], size=(360, 220))
+    assert img.shape == (220, 360, 3) and img.dtype == np.uint8
+    orange = np.all(np.abs(img.astype(int) - [255, 140, 0]) < 40, axis=2)
+    shade = np.all(np.abs(img.astype(int) - [255, 217, 168]) < 12, axis=2)
+    assert orange.sum() > 300 and shade.sum() > 200
+    empty = render_error_trace([], [])
+    assert not np.any(np.all(np.abs(empty.astype(int) - [255, 140, 0]) < 40, axis=2))
+
+
+# --- the editing session ----------------------------------------------------------------------
+@pytest.fixture
+def session():
+    s = ShapingSession(scenes.yumi_bar())
+    yield s
+    s.close()
+
+
+def test_session_targets_undo_and_clear(session):
+    st0 = session.state()
+    assert not np.isfinite(st0.error)  # no target yet
+    node = int(session.surface.nodes[len(session.surface.nodes) // 2])
+    session.add_target(node)
+    p0 = session.targets[node]
+    np.testing.assert_allclose(p0, st0.x[node])
+    session.begin_edit()
+    session.move_target(node, p0 + [0.0, 0.0, 0.03])
+    assert wait_for(lambda: session.state().converged and session.state().error < 1e-3, 20)
+    theta_moved = session.state().theta.copy()
+    assert np.max(np.abs(theta_moved - st0.theta)) > 1e-3
+    assert session.undo()  # back to the target where the node was
+    np.testing.assert_allclose(session.targets[node], p0)
+    assert wait_for(lambda: session.state().converged and np.max(np.abs(session.state().theta - theta_moved)) > 1e-3)
+    session.clear()
+    assert session.targets == {}
+    assert session.undo() and node in session.targets
+    assert session.remove_target(node) and not session.remove_target(node)
+    while session.undo():
+        pass
+    assert session.targets == {} and not session.can_undo
+
+
+def test_session_rejects_bad_edits(session):
+    with pytest.raises(ValueError, match="outside"):
+        session.add_target(10**6)
+    node = int(session.surface.nodes[0])
+    with pytest.raises(ValueError, match="finite"):
+        session.add_target(node, [np.nan, 0, 0])
+    with pytest.raises(KeyError):
+        session.move_target(node, [0.4, 0, 0.3])
+    with pytest.raises(ValueError, match="unknown optimizer"):
+        session.set_method("newton")
+    with pytest.raises(ValueError, match="unknown mode"):
+        session.set_mode("free")
+    assert session.targets == {}  # nothing half-done
+
+
+def test_session_centerline_mode(session):
+    cps = session.control_points
+    assert cps.shape == (7, 3)
+    np.testing.assert_allclose(session.curve()[0], cps[0])
+    theta0 = session.state().theta.copy()
+    session.set_mode("centerline")
+    session.begin_edit()
+    session.move_control_point(2, cps[2] + [0.0, 0.0, 0.04])
+    assert wait_for(lambda: session.state().converged and np.max(np.abs(session.state().theta - theta0)) > 1e-3)
+    assert np.isfinite(session.state().error)
+    session.set_mode("nodes")
+    assert wait_for(lambda: not np.isfinite(session.state().error), 20)  # no target in node mode yet
+    assert session.undo() and session.mode == "centerline"
+    np.testing.assert_allclose(session.control_points[2], cps[2] + [0.0, 0.0, 0.04])
+    with pytest.raises(IndexError):
+        session.move_control_point(9, cps[0])
+
+
+def test_session_optimizer_switch_keeps_the_targets(session):
+    node = int(session.surface.nodes[len(session.surface.nodes) // 3])
+    p = session.node_position(node) + [0.0, 0.01, 0.0]
+    session.add_target(node, p)
+    assert wait_for(lambda: session.state().converged, 20)
+    session.set_method("bfgs")
+    assert wait_for(lambda: not session.switching, 30)
+    assert session.method == "bfgs" and session.error_message is None
+    np.testing.assert_allclose(session.targets[node], p)
+    assert wait_for(lambda: np.isfinite(session.state().error), 30)  # the new controller has the target
+    session.set_method("gauss_newton")
+    assert wait_for(lambda: not session.switching and session.state().converged, 60)
+    assert session.state().error < 1e-3
+
+
+def test_frame_scene_has_no_centerline_mode():
+    s = ShapingSession(scenes.yumi_frame())
+    try:
+        assert not s.has_centerline
+        with pytest.raises(ValueError, match="no bar axis"):
+            s.set_mode("centerline")
+        assert s.mode == "nodes"
+    finally:
+        s.close()
+
+
+def test_stream_link_follows_the_source_on_the_simulator():
+    theta = np.array(scenes.yumi_bar().theta0)
+    link = StreamLink(lambda: theta)
+    with pytest.raises(ValueError, match="'sim' or 'robot'"):
+        link.start("serial")
+    link.start("sim")
+    try:
+        assert wait_for(lambda: link.status()["arms"] == {"left": "running", "right": "running"}, 20)
+        assert wait_for(lambda: link.status()["measured"] is not None
+                        and np.max(np.abs(link.status()["measured"] - theta)) < 0.02, 30)
+        assert link.status()["packets_out"] > 10
+    finally:
+        link.stop()
+    assert not link.status()["active"]
+
+
+# --- `pliant gui` -----------------------------------------------------------------------------
+PLIANT = [sys.executable, "-m", "pliant.cli"]
+
+
+def test_cli_gui_runs_for_a_duration():
+    r = subprocess.run(PLIANT + ["gui", "--port", "0", "--duration", "1.5"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "open http://127.0.0.1:" in r.stdout and "stopped" in r.stdout
+
+
+def test_cli_gui_stops_on_ctrl_c():
+    p = subprocess.Popen(PLIANT + ["gui", "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        line = ""
+        t0 = time.monotonic()
+        while "open http" not in line and time.monotonic() - t0 < 60:
+            line = p.stdout.readline()
+        assert "open http://127.0.0.1:" in line
+        time.sleep(0.5)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert "stopped" in out and "Traceback" not in err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--port", "70000"], "--port must be in"),
+    (["--scene", "frame", "--mesh", "x.msh"], "--mesh is for the bar scene"),
+    (["--mesh", "no-such-mesh.msh"], "no-such-mesh.msh"),
+    (["--method", "newton"], "unknown --method"),
+    (["--duration", "-1"], "--duration must be positive"),
+    (["--scene", "torus"], "invalid choice"),
+])
+def test_cli_gui_bad_arguments(args, message):
+    r = subprocess.run(PLIANT + ["gui"] + args, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert message in r.stderr and "Traceback" not in r.stderr
+
+
+# --- the page in headless Chromium ------------------------------------------------------------
+CHROMIUM = shutil.which("chromium")
+
+
+def project(camera, point, width, height):
+    """Pixel of a world point in the client's camera (three.js: vertical fov, centred pinhole)."""
+    pos, look, up = (np.asarray(v, dtype=np.float64) for v in (camera.position, camera.look_at, camera.up_direction))
+    f = (look - pos) / np.linalg.norm(look - pos)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = np.asarray(point, dtype=np.float64) - pos
+    t = np.tan(camera.fov / 2)
+    nx = (d @ r) / ((d @ f) * t * camera.aspect)
+    ny = (d @ u) / ((d @ f) * t)
+    return (nx + 1) / 2 * width, (1 - ny) / 2 * height
+
+
+@pytest.fixture(scope="module")
+def browser_app():
+    assert CHROMIUM is not None, "Debian's chromium is needed for the GUI tests (.ci/setup.sh installs it)"
+    from playwright.sync_api import sync_playwright
+
+    app = GuiApp(scenes.yumi_bar(), port=0).start()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM,
+                                     args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(app.url)
+        page.wait_for_selector("canvas", timeout=60000)
+        assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
+        client = next(iter(app.server.get_clients().values()))
+        assert wait_for(lambda: client.camera.image_width > 0, 30)
+        time.sleep(2.0)  # the first frames
+        try:
+            yield app, page, client, errors
+        finally:
+            browser.close()
+            app.close()
+
+
+def drag(page, start, end, steps=12):
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, steps + 1):
+        f = k / steps
+        page.mouse.move(start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1]))
+        time.sleep(0.06)  # viser throttles pointer moves to about 20 Hz
+    time.sleep(0.2)
+    page.mouse.up()
+
+
+def choose(page, dropdown, option):
+    """Pick an option of one of the panel's dropdowns, as a user does."""
+    page.get_by_role("combobox", name=dropdown).click()
+    page.get_by_role("option", name=option).click()
+
+
+def canvas_size(page):
+    box = page.locator("canvas").first.bounding_box()
+    return box["width"], box["height"]
+
+
+def test_page_renders_robot_and_mesh(browser_app):
+    import matplotlib.image
+
+    app, page, client, errors = browser_app
+    img = matplotlib.image.imread(io.BytesIO(page.screenshot()), format="png")[..., :3]
+    w, h = canvas_size(page)
+    assert img.shape[0] >= h - 1 and img.shape[1] >= w - 1
+    scene_part = img[:, : int(0.6 * img.shape[1])]  # left of the panel
+    not_white = np.mean(np.any(scene_part < 0.9, axis=2))
+    assert not_white > 0.1, f"only {not_white:.1%} of the view is drawn"
+    r, g, b = scene_part[..., 0], scene_part[..., 1], scene_part[..., 2]
+    bar_pixels = np.sum((b - r > 0.2) & (g - r > 0.1))  # the bar's light blue, shaded or not
+    grey = np.sum((np.ptp(scene_part, axis=2) < 0.03) & (scene_part.mean(axis=2) > 0.3)
+                  & (scene_part.mean(axis=2) < 0.85))
+    assert bar_pixels > 500, f"the bar is not visible ({bar_pixels} bar-coloured pixels)"
+    assert grey > 5000, f"the robot is not visible ({grey} grey pixels)"
+    assert page.get_by_text("Mean target error").count() == 1
+    assert not errors, errors
+
+
+def test_dragging_the_object_sets_a_target_and_moves_the_robot(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    assert session.targets == {} and len(session.trace.times) == 0
+    theta0 = session.state().theta.copy()
+    x = session.state().x
+    cam = client.camera
+    hit = session.pick(cam.position, x.mean(axis=0) - np.asarray(cam.position))
+    assert hit is not None
+    node, point = hit
+    w, h = canvas_size(page)
+    px = project(cam, point, w, h)
+    drag(page, px, (px[0], px[1] - 180))  # pull the middle of the bar up, far
+    assert wait_for(lambda: len(session.targets) == 1, 10), "no target from the drag"
+    (dragged, target), = session.targets.items()
+    assert np.linalg.norm(x[dragged] - point) < 0.012  # the node under the pointer
+    assert np.linalg.norm(target - x[dragged]) > 0.03, "the target did not follow the pointer"
+    assert wait_for(lambda: session.state().converged, 30)
+    assert np.max(np.abs(session.state().theta - theta0)) > 0.02, "the joint angles did not change"
+    errs = np.asarray(session.trace.errors_mm)
+    assert len(errs) > 3 and np.ptp(errs) > 0.1, "the error trace did not change"
+    updates = app.plot_updates
+    assert wait_for(lambda: app.plot_updates > updates, 10), "the error plot is not redrawn"
+    assert not errors, errors
+
+
+def test_dragging_a_handle_moves_its_target_and_undo_restores_it(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    (node, before), = session.targets.items()
+    w, h = canvas_size(page)
+    px = project(client.camera, before, w, h)
+    drag(page, px, (px[0] + 120, px[1] + 40))
+    assert wait_for(lambda: np.linalg.norm(session.targets[node] - before) > 0.02, 10), "the handle did not drag"
+    assert len(session.targets) == 1
+    page.get_by_role("button", name="Undo").click()
+    assert wait_for(lambda: np.linalg.norm(session.targets[node] - before) < 1e-9, 10)
+    assert not errors, errors
+
+
+def test_centerline_mode_from_the_panel(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    choose(page, "Mode", "Centre-line")
+    assert wait_for(lambda: session.mode == "centerline", 10)
+    assert session.targets == {}  # centre-line mode replaces the node targets
+    assert wait_for(lambda: session.state().converged, 30)
+    theta = session.state().theta.copy()
+    cps = session.control_points
+    w, h = canvas_size(page)
+    time.sleep(0.5)  # the control points appear
+    px = project(client.camera, cps[1], w, h)
+    drag(page, px, (px[0], px[1] + 90))
+    assert wait_for(lambda: np.linalg.norm(session.control_points[1] - cps[1]) > 0.01, 10), "no control point drag"
+    assert wait_for(lambda: np.max(np.abs(session.state().theta - theta)) > 1e-3, 30), "the robot did not move"
+    assert not errors, errors
+
+
+def test_streaming_buttons_drive_the_simulated_controller(browser_app):
+    app, page, client, errors = browser_app
+    page.get_by_role("button", name="Start streaming").click()
+    assert wait_for(lambda: app.stream.status()["arms"] == {"left": "running", "right": "running"}, 20)
+    page.get_by_text("left running").wait_for(timeout=10000)  # the state shown in the panel
+    page.get_by_role("button", name="Stop streaming").click()
+    assert wait_for(lambda: not app.stream.status()["active"], 20)
+    page.get_by_text("not streaming").wait_for(timeout=10000)
+    page.get_by_role("button", name="Clear targets").click()
+    assert wait_for(lambda: app.session.targets == {} and app.session.mode == "nodes", 10)
+    assert not errors, errors
+
+
+def test_optimizer_choice_from_the_panel(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    choose(page, "Optimizer", "L-BFGS")
+    assert wait_for(lambda: session.method == "lbfgs" and not session.switching, 20)
+    assert session.error_message is None
+    assert wait_for(lambda: session.state().iterations > 0, 20)
+    assert not errors, errors
