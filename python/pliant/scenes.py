@@ -14,7 +14,7 @@ from . import control, export, robots
 from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
 from .statics import Material, StaticsOptions, STANDARD_GRAVITY
 
-__all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "place_mesh", "grip_stiffness"]
+__all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "robot_bar", "place_mesh", "grip_stiffness"]
 
 
 def grip_stiffness(mesh: TetMesh, material: Material) -> float:
@@ -169,12 +169,16 @@ class Scene:
         export.export_scene(path, self, objective, **extra)
 
 
-def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, options, name) -> Scene:
+def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, options, name,
+               grasp_links=None, theta0=None) -> Scene:
     """Place a bar mesh (along its local x, centred) between the two grasp frames at theta0."""
-    theta0 = robot.configurations["reference"]
+    theta0 = robot.configurations["reference"] if theta0 is None else theta0
+    grasp = robot.GRASP_LINKS if grasp_links is None else grasp_links
     poses = robot.forward_kinematics(theta0)
-    pl = poses[robot.link_index(robot.GRASP_LINKS["left"])][:3, 3]
-    pr = poses[robot.link_index(robot.GRASP_LINKS["right"])][:3, 3]
+    pl = poses[robot.link_index(grasp["left"])][:3, 3]
+    pr = poses[robot.link_index(grasp["right"])][:3, 3]
+    if np.linalg.norm(pr - pl) < 1e-6:
+        raise ValueError(f"{name}: the two grasp frames coincide at theta0; the bar needs two grippers apart")
     axis = (pr - pl) / np.linalg.norm(pr - pl)
     lo, hi = mesh_local.bbox_min[0], mesh_local.bbox_max[0]
     length = hi - lo
@@ -190,8 +194,8 @@ def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, opt
     K = grip_stiffness(mesh, material) if stiffness is None else float(stiffness)
     core = control.ShapeScene(robot.model, mesh, material, np.asarray(gravity, dtype=np.float64), K, theta0,
                               options if options is not None else StaticsOptions())
-    core.add_grip("left", robot.link_index(robot.GRASP_LINKS["left"]), left_nodes)
-    core.add_grip("right", robot.link_index(robot.GRASP_LINKS["right"]), right_nodes)
+    core.add_grip("left", robot.link_index(grasp["left"]), left_nodes)
+    core.add_grip("right", robot.link_index(grasp["right"]), right_nodes)
     layers = len(np.unique(np.round(mesh_local.rest_positions[:, 0], 9)))
     scene = Scene(robot, mesh, material, np.asarray(gravity, dtype=np.float64), core, name, axis,
                   {"stations": layers, "grip_length": grip_length, "length": length})
@@ -211,6 +215,33 @@ def yumi_bar(mesh: TetMesh | str | None = None, material: Material | None = None
     m = default_bar() if mesh is None else (load_mesh(mesh) if isinstance(mesh, str) else mesh)
     return _bar_scene(robot, m, material if material is not None else Material(), gravity, grip_length, stiffness,
                       statics, "yumi_bar")
+
+
+def robot_bar(robot: robots.Robot, grasp_links, theta0=None, mesh: TetMesh | str | None = None,
+              material: Material | None = None, gravity=STANDARD_GRAVITY, grip_length: float = 0.02,
+              stiffness: float | None = None, statics: StaticsOptions | None = None,
+              name: str = "robot_bar") -> Scene:
+    """A bar held between two links of any robot (e.g. loaded with ``Robot.from_urdf``):
+    ``grasp_links`` names the (left, right) grasp links (a pair or {"left", "right"}), theta0
+    (default: the robot's "reference" configuration, else zeros clamped into the limits) is
+    where the grips are recorded; the bar (default: the shipped one) is placed between them."""
+    if isinstance(grasp_links, dict):
+        grasp = {"left": grasp_links["left"], "right": grasp_links["right"]}
+    else:
+        left, right = grasp_links
+        grasp = {"left": left, "right": right}
+    for side, link in grasp.items():
+        if link not in robot.link_names:
+            raise ValueError(f"{name}: the {side} grasp link {link!r} is not a link of the robot; links: "
+                             f"{', '.join(robot.link_names)}")
+    if theta0 is None:
+        theta0 = robot.configurations.get("reference", robot.clamp(np.zeros(robot.nq)))
+    theta0 = robot._check_q(theta0, "theta0")
+    if not robot.within_limits(theta0):
+        raise ValueError(f"{name}: theta0 is outside the joint limits")
+    m = default_bar() if mesh is None else (load_mesh(mesh) if isinstance(mesh, str) else mesh)
+    return _bar_scene(robot, m, material if material is not None else Material(), gravity, grip_length, stiffness,
+                      statics, name, grasp, theta0)
 
 
 def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiffness: float | None = None,

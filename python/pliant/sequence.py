@@ -3,6 +3,10 @@
 Format (all keys but ``steps`` optional; SI units, times in seconds from the start)::
 
     scene: yumi_bar            # yumi_bar | yumi_frame | {bar_mesh: path/to/bar.msh}
+    # or any two-armed robot holding a bar (paths relative to this file; reference in rad,
+    # default the robot's zero configuration clamped into its limits):
+    #   scene: {urdf: robot.urdf, grasp_links: [left_tool, right_tool], reference: [...],
+    #           collision_spheres: spheres.txt, bar_mesh: bar.msh}
     optimizer: {method: gauss_newton, max_step: 0.2}   # any pliant.control.OptimizerOptions field
     duration: 20.0             # seconds to run (default: last step + 2 s)
     sample_period: 0.02        # s between recorded samples
@@ -40,6 +44,7 @@ import yaml
 __all__ = ["Sequence", "Step", "SequenceError", "load_sequence", "run_sequence", "SequenceResult"]
 
 TOP_KEYS = {"scene", "optimizer", "duration", "sample_period", "steps", "name", "stream"}
+SCENE_KEYS = {"bar_mesh", "urdf", "grasp_links", "reference", "collision_spheres"}
 STEP_KEYS = {"at", "targets", "ramp", "centerline", "clear", "note"}
 TARGET_KEYS = {"node", "near", "target", "offset"}
 
@@ -106,6 +111,58 @@ def _check_keys(path, items, allowed, what):
             _err(path, knode, f"unknown key {key!r} in {what} (expected one of: {', '.join(sorted(allowed))})")
 
 
+def _scene_mapping(path, node) -> dict:
+    """A scene given by files: {bar_mesh} for YuMi with another bar, or {urdf, grasp_links, ...}."""
+    items = _mapping(path, node, "the scene")
+    _check_keys(path, items, SCENE_KEYS, "the scene")
+    here = Path(path).parent
+
+    def file(key):
+        vn = items[key][1]
+        v = _py(vn)
+        if not isinstance(v, str):
+            _err(path, vn, f"scene: {key} must be a file path, got {v!r}")
+        f = Path(v) if Path(v).is_absolute() else here / v
+        if not f.is_file():
+            _err(path, vn, f"scene: {key} file {str(f)!r} does not exist")
+        return str(f)
+
+    scene = {k: file(k) for k in ("bar_mesh", "urdf", "collision_spheres") if k in items}
+    if "urdf" not in items:
+        for key in ("grasp_links", "reference", "collision_spheres"):
+            if key in items:
+                _err(path, items[key][1], f"scene: {key} is for a robot given by 'urdf'")
+        if not scene:
+            _err(path, node, "the scene mapping needs bar_mesh or urdf")
+        return scene
+    from .robots import Robot
+
+    try:
+        robot = Robot.from_urdf(scene["urdf"], scene.get("collision_spheres"))
+    except ValueError as e:
+        _err(path, items["urdf"][1], f"scene: {e}")
+    if "grasp_links" not in items:
+        _err(path, node, "scene: a urdf robot needs grasp_links: [left link, right link]")
+    gn = items["grasp_links"][1]
+    gv = _py(gn)
+    if not (isinstance(gv, list) and len(gv) == 2 and all(isinstance(g, str) for g in gv)):
+        _err(path, gn, f"scene: grasp_links must be two link names [left, right], got {gv!r}")
+    for g, gnode in zip(gv, gn.value):
+        if g not in robot.link_names:
+            _err(path, gnode, f"scene: the robot has no link {g!r}; links: {', '.join(robot.link_names)}")
+    scene["grasp_links"] = list(gv)
+    if "reference" in items:
+        rn = items["reference"][1]
+        rv = _py(rn)
+        if not (isinstance(rv, list) and len(rv) == robot.nq and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in rv)):
+            _err(path, rn, f"scene: reference must be {robot.nq} joint values (rad) in the order {', '.join(robot.joint_names)}")
+        q = np.array(rv, dtype=np.float64)
+        if not robot.within_limits(q):
+            _err(path, rn, "scene: reference is outside the joint limits")
+        scene["reference"] = q.tolist()
+    return scene
+
+
 def load_sequence(path) -> Sequence:
     """Parse and check a sequence file. @raises SequenceError, FileNotFoundError."""
     path = str(path)
@@ -128,11 +185,11 @@ def load_sequence(path) -> Sequence:
             if sv not in ("yumi_bar", "yumi_frame"):
                 _err(path, top["scene"][1], f"unknown scene {sv!r} (yumi_bar, yumi_frame or {{bar_mesh: PATH}})")
             scene = sv
-        elif isinstance(sv, dict) and set(sv) == {"bar_mesh"} and isinstance(sv["bar_mesh"], str):
-            mesh = Path(sv["bar_mesh"])
-            scene = {"bar_mesh": str(mesh if mesh.is_absolute() else Path(path).parent / mesh)}
+        elif isinstance(sv, dict):
+            scene = _scene_mapping(path, top["scene"][1])
         else:
-            _err(path, top["scene"][1], f"scene must be yumi_bar, yumi_frame or {{bar_mesh: PATH}}, got {sv!r}")
+            _err(path, top["scene"][1], f"scene must be yumi_bar, yumi_frame or a mapping ({', '.join(sorted(SCENE_KEYS))}), "
+                                        f"got {sv!r}")
     optimizer = {"method": "gauss_newton"}
     if "optimizer" in top:
         ov = _py(top["optimizer"][1])
@@ -227,7 +284,15 @@ def _build_scene(seq: Sequence):
     if seq.scene == "yumi_frame":
         return scenes.yumi_frame()
     if isinstance(seq.scene, dict):
-        return scenes.yumi_bar(mesh=load_mesh(seq.scene["bar_mesh"]))
+        mesh = load_mesh(seq.scene["bar_mesh"]) if "bar_mesh" in seq.scene else None
+        if "urdf" not in seq.scene:
+            return scenes.yumi_bar(mesh=mesh)
+        from .robots import Robot
+
+        robot = Robot.from_urdf(seq.scene["urdf"], seq.scene.get("collision_spheres"))
+        reference = seq.scene.get("reference")
+        return scenes.robot_bar(robot, seq.scene["grasp_links"], None if reference is None else np.array(reference),
+                                mesh=mesh, name=Path(seq.scene["urdf"]).stem + "_bar")
     return scenes.yumi_bar()
 
 
@@ -244,6 +309,8 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     scene = _build_scene(seq)
+    if stream is not None and scene.robot.nq != 14:
+        raise SequenceError(f"{seq.path}: streaming sends YuMi's 14 joints; this scene's robot has {scene.robot.nq}")
     uses_centerline = any(s.centerline is not None for s in seq.steps)
     if uses_centerline and scene.axis is None:
         raise SequenceError(f"{seq.path}: centre-line steps need a bar scene, not {seq.scene!r}")

@@ -308,3 +308,16 @@ def test_dropping_a_running_controller_with_a_python_term_does_not_hang(scene):
     ctl.start()
     ctl.set_target(3, scene.positions[3] + [0, 0, 0.01])
     del ctl  # must stop and join without deadlocking on the GIL
+
+
+def test_robot_bar_scene_from_any_robot():
+    robot = pliant.robots.Robot.from_urdf(str(pliant.data.meshes_dir() / "yumi" / "yumi.urdf"))
+    grasp = ("gripper_l_grasp", "gripper_r_grasp")
+    scene = pliant.scenes.robot_bar(robot, grasp, pliant.robots.YUMI_REFERENCE)
+    np.testing.assert_allclose(scene.positions, pliant.scenes.yumi_bar().positions, atol=1e-9)
+    with pytest.raises(ValueError, match="grasp link 'hand'"):
+        pliant.scenes.robot_bar(robot, ("gripper_l_grasp", "hand"), pliant.robots.YUMI_REFERENCE)
+    with pytest.raises(ValueError, match="outside the joint limits"):
+        pliant.scenes.robot_bar(robot, grasp, pliant.robots.YUMI_REFERENCE + 10.0)
+    with pytest.raises(ValueError, match="coincide"):
+        pliant.scenes.robot_bar(robot, ("gripper_l_grasp", "gripper_l_grasp"), pliant.robots.YUMI_REFERENCE)

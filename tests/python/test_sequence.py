@@ -48,6 +48,53 @@ def test_bad_files_name_the_line_and_key(tmp_path, text, line, fragment):
     assert f"seq.yaml:{line}:" in msg and fragment in msg, msg
 
 
+YUMI_URDF = Path(pliant.data.meshes_dir()) / "yumi" / "yumi.urdf"
+
+
+def urdf_scene(extra=""):
+    ref = ", ".join(repr(float(v)) for v in pliant.robots.YUMI_REFERENCE)
+    return (f"scene:\n  urdf: {YUMI_URDF}\n  grasp_links: [gripper_l_grasp, gripper_r_grasp]\n"
+            f"  reference: [{ref}]\n{extra}steps:\n  - at: 0\n    centerline: {{s_curve: 0.02}}\nduration: 0.5\n")
+
+
+def test_a_scene_from_a_urdf_file(tmp_path):
+    seq = sequence.load_sequence(write(tmp_path, urdf_scene()))
+    scene = sequence._build_scene(seq)
+    builtin = pliant.scenes.yumi_bar()  # the same robot, bar and pose given as files
+    np.testing.assert_allclose(scene.positions, builtin.positions, atol=1e-9)
+    assert scene.robot.collision is None and scene.name == "yumi_bar"  # named after the URDF file
+    res = sequence.run_sequence(seq, tmp_path / "out", time_scale=1.0)
+    assert (tmp_path / "out" / "joints.csv").is_file() and np.isfinite(res.final_error)
+    spheres = YUMI_URDF.parent / "yumi_collision_spheres.txt"
+    seq = sequence.load_sequence(write(tmp_path, urdf_scene(f"  collision_spheres: {spheres}\n")))
+    assert sequence._build_scene(seq).robot.collision is not None
+
+
+@pytest.mark.parametrize("edit, line, fragment", [
+    (("gripper_r_grasp]", "gripper_r_tool]"), 3, "no link 'gripper_r_tool'"),
+    (("  grasp_links: [gripper_l_grasp, gripper_r_grasp]\n", ""), 2, "needs grasp_links"),
+    (("  reference: [", "  reference: [0.1, "), 4, "reference must be 14 joint values"),
+    (("yumi.urdf", "nope.urdf"), 2, "does not exist"),
+    (("  urdf: ", "  bar_msh: "), 2, "unknown key 'bar_msh'"),
+])
+def test_bad_urdf_scenes_name_the_line(tmp_path, edit, line, fragment):
+    text = urdf_scene().replace(*edit)
+    with pytest.raises(sequence.SequenceError) as info:
+        sequence.load_sequence(write(tmp_path, text))
+    msg = str(info.value)
+    assert f"seq.yaml:{line}:" in msg and fragment in msg, msg
+
+
+def test_scene_keys_need_a_urdf(tmp_path):
+    with pytest.raises(sequence.SequenceError, match="grasp_links is for a robot given by 'urdf'"):
+        sequence.load_sequence(write(tmp_path, "scene: {grasp_links: [a, b]}\nsteps:\n  - at: 0\n"))
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='r'><link name='a'/><joint name='j' type='revolute'><parent link='a'/>"
+                   "<child link='b'/></joint><link name='b'/></robot>")
+    with pytest.raises(sequence.SequenceError, match="seq.yaml:1:.*limit"):
+        sequence.load_sequence(write(tmp_path, f"scene: {{urdf: {bad}, grasp_links: [a, b]}}\nsteps:\n  - at: 0\n"))
+
+
 def test_run_writes_results_that_agree_with_the_api(tmp_path):
     seq = sequence.load_sequence(SEQUENCES / "fig5_s_curve.yaml")
     res = sequence.run_sequence(seq, tmp_path / "out", time_scale=0.5)

@@ -61,13 +61,13 @@ class GuiApp:
         self._period = 1.0 / float(rate)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._plot_thread: threading.Thread | None = None
         self._message = ""
         self._selected: int | None = None
         self._drag: tuple[int, np.ndarray] | None = None  # (node, offset from grab point to target)
         self._cp_drag: tuple[int, np.ndarray] | None = None
         self._target_handles: dict[int, object] = {}
         self._arrow_count = -1
-        self._last_plot = 0.0
         self._plotted = 0
         try:
             self.server = viser.ViserServer(host=host, port=int(port), label="pliant", verbose=verbose)
@@ -92,6 +92,8 @@ class GuiApp:
         if self._thread is None:
             self._thread = threading.Thread(target=self._loop, daemon=True, name="pliant-gui-refresh")
             self._thread.start()
+            self._plot_thread = threading.Thread(target=self._plot_loop, daemon=True, name="pliant-gui-plot")
+            self._plot_thread.start()
         return self
 
     def serve(self, duration: float | None = None) -> None:
@@ -107,8 +109,9 @@ class GuiApp:
     def close(self) -> None:
         """Stop streaming (the arms hold), the controller and the server."""
         self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join()
+        for t in (self._thread, self._plot_thread):
+            if t is not None and t is not threading.current_thread():
+                t.join()
         self.stream.stop()
         self.session.close()
         self.server.stop()
@@ -125,6 +128,23 @@ class GuiApp:
                 self.refresh()
             except Exception as err:  # keep drawing; say what went wrong
                 self._message = f"display error: {err}"
+
+    def _plot_loop(self) -> None:
+        # its own thread: drawing the plot (tens of ms) must not stall the 3D view
+        while not self._stop.wait(0.5):
+            try:
+                self.redraw_plot()
+            except Exception as err:
+                self._message = f"plot error: {err}"
+
+    def redraw_plot(self) -> None:
+        """Redraw the error plot if the trace grew since the last time."""
+        tr = self.session.trace
+        if len(tr.times) == self._plotted:
+            return
+        self._plotted = len(tr.times)
+        self._plot.image = render_error_trace(list(tr.times), list(tr.errors_mm), list(tr.changes))
+        self.plot_updates += 1
 
     def _guard(self, fn: Callable, ordered: bool = False) -> Callable:
         """A viser callback that reports failures in the status line instead of dying silently.
@@ -384,12 +404,6 @@ class GuiApp:
             self._draw_targets(x, targets)
             self._draw_centerline(x)
             self._status.content = self._status_text(st)
-            now = time.monotonic()
-            tr = session.trace
-            if now - self._last_plot > 0.5 and len(tr.times) != self._plotted:
-                self._last_plot, self._plotted = now, len(tr.times)
-                self._plot.image = render_error_trace(tr.times, tr.errors_mm, tr.changes)
-                self.plot_updates += 1
             self._draw_stream_status()
             if self._mode.value != MODE_LABELS[session.mode]:  # undo or clear changed the mode
                 self._mode.value = MODE_LABELS[session.mode]

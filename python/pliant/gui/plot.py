@@ -33,8 +33,10 @@ def render_error_trace(times, errors_mm, changes=(), window: float = 60.0, size=
     for a, b in edit_spans(changes):
         if b >= t0:
             ax.axvspan(max(a, t0), max(b, a + 0.05), color="#ffd9a8", lw=0)
-    keep = t >= t0
-    if np.any(keep):
+    keep = np.flatnonzero(t >= t0)
+    stride = max(1, len(keep) // 800)  # a few hundred points draw the same line
+    keep = np.unique(np.r_[keep[::stride], keep[-1:]])
+    if len(keep):
         ax.plot(t[keep], e[keep], color="#ff8c00", lw=1.6)
         ax.set_ylim(0.0, max(1.0, 1.1 * float(np.max(e[keep]))))
         ax.set_xlim(t0, max(t1, t0 + 1.0))
