@@ -162,8 +162,9 @@ def cmd_gui(args) -> int:
         raise UsageError(f"--port must be in [0, 65535], got {args.port}")
     if args.duration is not None and not args.duration > 0:
         raise UsageError("--duration must be positive (seconds)")
-    if args.method not in ("gauss_newton", "lbfgs", "bfgs", "ipopt"):
-        raise UsageError(f"unknown --method {args.method!r}")
+    if args.method not in ("gauss_newton", "lbfgs", "bfgs"):
+        raise UsageError(f"unknown --method {args.method!r} for the GUI: gauss_newton, lbfgs or bfgs "
+                         "(Ipopt runs whole solves, not the GUI's continuous steps)")
     from . import scenes
     from .mesh import load_mesh
 
@@ -257,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                          "0.0.0.0 exposes the GUI to the network)")
     g.add_argument("--port", type=int, default=8080, help="port (default: %(default)s; the next free one "
                                                           "if taken; 0 picks any)")
-    g.add_argument("--method", default="gauss_newton", help="optimizer: gauss_newton (default), lbfgs, bfgs, ipopt")
+    g.add_argument("--method", default="gauss_newton", help="optimizer: gauss_newton (default), lbfgs or bfgs")
     g.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: run until Ctrl-C)")
     g.set_defaults(func=cmd_gui)
 

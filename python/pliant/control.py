@@ -84,6 +84,7 @@ class Controller:
                  joint_limits: bool = True, collisions: bool = True, smoothness_weight: float = 0.0,
                  idle_wait: float = 0.02, interrupt_after: float = 0.25, **optimizer_options) -> None:
         self.scene = scene
+        self.method = method
         extra = list(terms)
         if joint_limits:
             extra.append(scene.joint_limit_barrier())
@@ -124,6 +125,11 @@ class Controller:
     @property
     def running(self) -> bool:
         return self._core.running
+
+    @property
+    def error(self) -> str | None:
+        """Why the controller thread stopped, if it failed (None otherwise)."""
+        return self._core.last_error() or None
 
     def set_target(self, node: int, target) -> None:
         """Add or move the target of one node (m)."""

@@ -165,6 +165,55 @@ def test_session_optimizer_switch_keeps_the_targets(session):
     assert session.state().error < 1e-3
 
 
+def test_concurrent_optimizer_switches_end_with_one_controller(session):
+    import threading
+
+    with pytest.raises(ValueError, match="unknown optimizer 'ipopt'"):
+        session.set_method("ipopt")  # runs whole solves, not steps: not interactive
+    threads = [threading.Thread(target=session.set_method, args=(m,)) for m in ("lbfgs", "bfgs", "lbfgs", "gauss_newton")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert wait_for(lambda: not session.switching, 30)
+    assert session.error_message is None
+    assert session._ctl.method == session.method and session._ctl.running
+
+
+def test_a_dead_controller_is_reported():
+    from pliant import control
+
+    class Failing(control.UserTerm):
+        def value(self, x, theta):
+            raise ArithmeticError("the user term broke")
+
+        def gradient(self, x, theta):
+            raise ArithmeticError("the user term broke")
+
+    class Session(ShapingSession):
+        def _make_controller(self, method):
+            return control.Controller(self.scene, method=method, terms=[Failing("failing")])
+
+    s = Session(scenes.yumi_bar())
+    try:
+        assert wait_for(lambda: s.state() is not None and s.error_message is not None, 20)
+        assert "the user term broke" in s.error_message
+    finally:
+        with pytest.raises(RuntimeError, match="the user term broke"):
+            s.close()
+
+
+def test_trace_counts_past_its_limit():
+    from pliant.gui.session import Trace
+
+    tr = Trace(limit=5)
+    for k in range(12):
+        tr.add(0.1 * k, 0.001 * k)
+    tr.add(2.0, float("nan"))  # no target: not a sample
+    times, errors, changes, count = tr.snapshot()
+    assert count == 12 and len(times) == 5 and errors[-1] == pytest.approx(11.0)
+
+
 def test_frame_scene_has_no_centerline_mode():
     s = ShapingSession(scenes.yumi_frame())
     try:
@@ -227,6 +276,7 @@ def test_cli_gui_stops_on_ctrl_c():
     (["--scene", "frame", "--mesh", "x.msh"], "--mesh is for the bar scene"),
     (["--mesh", "no-such-mesh.msh"], "no-such-mesh.msh"),
     (["--method", "newton"], "unknown --method"),
+    (["--method", "ipopt"], "Ipopt runs whole solves"),
     (["--duration", "-1"], "--duration must be positive"),
     (["--scene", "torus"], "invalid choice"),
 ])

@@ -21,6 +21,8 @@ InteractiveController::InteractiveController(std::shared_ptr<ShapeScene> scene,
     throw_invalid("InteractiveController: Ipopt cannot run step by step; use bfgs, lbfgs or gauss_newton");
   if (!(options.smoothness_weight >= 0) || !(options.idle_wait > 0))
     throw_invalid("InteractiveController: smoothness_weight must be >= 0 and idle_wait > 0");
+  if (!(options.interrupt_after >= 0) || !std::isfinite(options.interrupt_after))
+    throw_invalid("InteractiveController: interrupt_after must be a finite number of seconds >= 0");
   node_targets_ = std::make_shared<NodeTargets>(scene_->mesh().num_nodes(), VecXi(0), MatX3(0, 3), 1.0);
   objective_.add_term(node_targets_);
   if (centerline_) objective_.add_term(centerline_);
@@ -156,15 +158,18 @@ void InteractiveController::run() {
   const long solves0 = scene_->statics_solves();
   // Long solves give up when stop() is called, or when the targets changed and the step has run
   // past its budget; the step is then discarded and the optimizer restarts on the new targets.
+  // After two interrupted steps in a row the next one runs to its end, so that steps slower than
+  // the budget still make progress during a long drag.
   double step_started = 0.0, typical_step = 0.0;
   bool fired = false;
+  int interrupted_in_a_row = 0;
   struct InterruptGuard {
     ShapeScene& scene;
     ~InterruptGuard() { scene.set_interrupt(nullptr); }
   } guard{*scene_};
   scene_->set_interrupt([&] {
     if (stop_requested_.load()) return fired = true;
-    if (staged_version_.load() == applied_version_) return false;
+    if (staged_version_.load() == applied_version_ || interrupted_in_a_row >= 2) return false;
     const double budget = std::max(options_.interrupt_after, 4.0 * typical_step);
     if (clock.seconds() - step_started > budget) fired = true;
     return fired;
@@ -190,14 +195,16 @@ void InteractiveController::run() {
       }
       if (!converged) {
         const OptimizerStatus s = opt->step(problem);
+        const double took = clock.seconds() - step_started;
+        typical_step = typical_step == 0.0 ? took : 0.8 * typical_step + 0.2 * took;  // cut steps count too
         if (fired) {  // its trials were cut short: nothing learnt; the new targets come first
           ++interrupted;
+          ++interrupted_in_a_row;
           std::lock_guard<std::mutex> lock(state_mutex_);
           state_.interrupted_steps = interrupted;
           continue;
         }
-        const double took = clock.seconds() - step_started;
-        typical_step = typical_step == 0.0 ? took : 0.8 * typical_step + 0.2 * took;
+        interrupted_in_a_row = 0;
         ++iterations;
         converged = s != OptimizerStatus::MAX_ITERATIONS;  // converged, or nothing more to gain now
       }

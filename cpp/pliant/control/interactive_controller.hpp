@@ -23,7 +23,8 @@ struct ControllerOptions {
   size_t history_limit = 100000;   ///< entries kept (oldest dropped)
   /// A step still running this long (s; or 4x the recent typical step, if longer) when the
   /// targets change is given up, and the optimizer restarts on the new targets: a user who
-  /// moved on should not wait for a hard line search on targets that no longer exist.
+  /// moved on should not wait for a hard line search on targets that no longer exist. After two
+  /// interrupted steps in a row the next runs to its end, so slow steps still progress in a drag.
   double interrupt_after = 0.25;
 };
 

@@ -229,12 +229,7 @@ StaticsSummary StaticsSolver::solve() {
   for (int it = 0;; ++it) {
     s.residual = max_nodal_force(g);
     s.residual_history.push_back(s.residual);
-    if (interrupt_ && interrupt_()) {
-      s.status = StaticsStatus::INTERRUPTED;
-      s.message = "interrupted";
-      factor_current_ = factor_current_ && it == 0;
-      break;
-    }
+
     if (!(it == 0 && reuse)) {
       bool exact = false;
       const bool project = options_.projection == PsdProjection::ALWAYS;
@@ -262,6 +257,11 @@ StaticsSummary StaticsSolver::solve() {
           s.message = "the forces balance, but the exact Hessian is not positive definite there: an unstable equilibrium";
         }
       }
+      break;
+    }
+    if (interrupt_ && interrupt_()) {  // after the convergence test: a solved state is never lost
+      s.status = StaticsStatus::INTERRUPTED;
+      s.message = "interrupted";
       break;
     }
     if (it >= options_.max_iterations) {

@@ -27,7 +27,8 @@ RED = (220, 30, 30)
 BAR_BLUE = (90, 170, 230)
 CURRENT_LINE = (40, 90, 200)
 MODE_LABELS = {"nodes": "Node targets", "centerline": "Centre-line"}
-METHOD_LABELS = {"gauss_newton": "Levenberg-Marquardt", "lbfgs": "L-BFGS", "bfgs": "BFGS", "ipopt": "Ipopt"}
+#: the interactive controller's optimizers (Ipopt runs whole solves, not steps: not offered here)
+METHOD_LABELS = {"gauss_newton": "Levenberg-Marquardt", "lbfgs": "L-BFGS", "bfgs": "BFGS"}
 STREAM_LABELS = {"sim": "Simulated controller", "robot": "Real YuMi"}
 
 
@@ -112,9 +113,11 @@ class GuiApp:
         for t in (self._thread, self._plot_thread):
             if t is not None and t is not threading.current_thread():
                 t.join()
-        self.stream.stop()
-        self.session.close()
-        self.server.stop()
+        try:
+            self.stream.stop()
+            self.session.close()
+        finally:
+            self.server.stop()
 
     def __enter__(self) -> "GuiApp":
         return self.start()
@@ -139,11 +142,11 @@ class GuiApp:
 
     def redraw_plot(self) -> None:
         """Redraw the error plot if the trace grew since the last time."""
-        tr = self.session.trace
-        if len(tr.times) == self._plotted:
+        times, errors, changes, count = self.session.trace.snapshot()
+        if count == self._plotted:
             return
-        self._plotted = len(tr.times)
-        self._plot.image = render_error_trace(list(tr.times), list(tr.errors_mm), list(tr.changes))
+        self._plotted = count
+        self._plot.image = render_error_trace(times, errors, changes)
         self.plot_updates += 1
 
     def _guard(self, fn: Callable, ordered: bool = False) -> Callable:
@@ -244,6 +247,7 @@ class GuiApp:
         modes = [MODE_LABELS["nodes"]] + ([MODE_LABELS["centerline"]] if self.session.has_centerline else [])
         self._mode = gui.add_dropdown("Mode", modes, initial_value=MODE_LABELS[self.session.mode])
         self._mode.on_update(self._guard(self._on_mode))
+        self._shown_mode = self.session.mode
         self._method = gui.add_dropdown("Optimizer", list(METHOD_LABELS.values()),
                                         initial_value=METHOD_LABELS[self.session.method])
         self._method.on_update(self._guard(self._on_method))
@@ -339,6 +343,7 @@ class GuiApp:
         if event.client is None:  # our own display update (undo, clear), not the user
             return
         mode = next(k for k, v in MODE_LABELS.items() if v == self._mode.value)
+        self._shown_mode = mode  # what the user sees is what the session will be
         self.session.set_mode(mode)
 
     def _on_method(self, event) -> None:
@@ -405,7 +410,8 @@ class GuiApp:
             self._draw_centerline(x)
             self._status.content = self._status_text(st)
             self._draw_stream_status()
-            if self._mode.value != MODE_LABELS[session.mode]:  # undo or clear changed the mode
+            if session.mode != self._shown_mode:  # undo, clear or a control-point drag changed it
+                self._shown_mode = session.mode
                 self._mode.value = MODE_LABELS[session.mode]
             if self._selected is not None:
                 self._select(self._selected)  # follows drags, undo and removal

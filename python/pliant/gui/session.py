@@ -19,6 +19,9 @@ from .. import control
 from .geometry import Surface, catmull_rom
 
 MODES = ("nodes", "centerline")
+#: the optimizers that run step by step in the interactive controller (Ipopt runs whole solves:
+#: pliant.control.minimize(..., method="ipopt"))
+INTERACTIVE_METHODS = ("gauss_newton", "lbfgs", "bfgs")
 
 
 @dataclass
@@ -38,13 +41,28 @@ class Trace:
     errors_mm: list[float] = field(default_factory=list)
     changes: list[float] = field(default_factory=list)
     limit: int = 4000
+    count: int = 0  #: samples ever added (the lists keep the last ``limit``)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def add(self, t: float, error_m: float) -> None:
         if np.isfinite(error_m):
-            self.times.append(t)
-            self.errors_mm.append(error_m * 1e3)
-            if len(self.times) > self.limit:
-                del self.times[0], self.errors_mm[0]
+            with self._lock:
+                self.times.append(t)
+                self.errors_mm.append(error_m * 1e3)
+                self.count += 1
+                if len(self.times) > self.limit:
+                    del self.times[0], self.errors_mm[0]
+
+    def mark_change(self, t: float) -> None:
+        with self._lock:
+            self.changes.append(t)
+            if len(self.changes) > 4 * self.limit:  # a long session of drags: keep the recent ones
+                del self.changes[: len(self.changes) // 2]
+
+    def snapshot(self) -> tuple[list[float], list[float], list[float], int]:
+        """Consistent copies (times, errors_mm, changes, count), safe against a concurrent add."""
+        with self._lock:
+            return list(self.times), list(self.errors_mm), list(self.changes), self.count
 
 
 class ShapingSession:
@@ -56,8 +74,8 @@ class ShapingSession:
 
     def __init__(self, scene, method: str = "gauss_newton", num_control_points: int = 7,
                  undo_limit: int = 100) -> None:
-        if method not in control.METHODS:
-            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(control.METHODS)}")
+        if method not in INTERACTIVE_METHODS:
+            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(INTERACTIVE_METHODS)}")
         self.scene = scene
         self.surface = Surface(scene.mesh)
         self.gripped = np.unique(np.asarray(scene.core.grip_nodes, dtype=np.int64))
@@ -100,35 +118,41 @@ class ShapingSession:
         return t is not None and t.is_alive()
 
     def set_method(self, method: str) -> None:
-        """Switch the optimizer. The old controller finishes its iteration and stops in a helper
-        thread; the new one starts from the joint angles it reached, with the same targets."""
-        if method not in control.METHODS:
-            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(control.METHODS)}")
+        """Switch the optimizer (one of INTERACTIVE_METHODS). A helper thread stops the old
+        controller (a running step is interrupted) and starts the new one from the joint angles
+        reached, with the same targets; switches queue up in the order asked."""
+        if method not in INTERACTIVE_METHODS:
+            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(INTERACTIVE_METHODS)}")
         with self._lock:
             if method == self._method:
                 return
             self._method = method
             previous = self._switching
-        self._switching = threading.Thread(target=self._switch, args=(method, previous), daemon=True,
-                                           name="pliant-gui-switch")
-        self._switching.start()
+            self._switching = threading.Thread(target=self._switch, args=(method, previous), daemon=True,
+                                               name="pliant-gui-switch")
+            self._switching.start()
 
     def _switch(self, method: str, previous: threading.Thread | None) -> None:
         if previous is not None:
             previous.join()
+        try:
+            new = self._make_controller(method)  # before stopping the old one: a bad choice changes nothing
+        except Exception as err:
+            self._error = f"switching to {method} failed: {err}"
+            return
         old = self._ctl
         try:
             old.stop()
-            new = self._make_controller(method)
-            with self._lock:
-                self._push_to(new)
-                new.start()
-                self._ctl = new
-                self._error = None
-        except Exception as err:  # a failed switch is reported in the GUI; the old state stays shown
-            self._error = f"switching to {method} failed: {err}"
+        except RuntimeError as err:  # the old thread had failed: say so, and go on with the new one
+            self._error = str(err)
+        with self._lock:
+            self._push_to(new)
+            new.start()
+            self._ctl = new
+        self._error = None
 
     def close(self) -> None:
+        """Stop the controller; RuntimeError if its thread had failed (it is stopped anyway)."""
         t = self._switching
         if t is not None:
             t.join()
@@ -136,11 +160,12 @@ class ShapingSession:
 
     # --- reading ------------------------------------------------------------------------------
     def state(self):
-        """The latest ControllerState (theta, x, error, iterations, converged, ...)."""
-        try:
-            self._last_state = self._ctl.state
-        except Exception as err:  # a stopped or failed controller keeps its last published state
-            self._error = str(err)
+        """The latest ControllerState (theta, x, error, iterations, converged, ...). A controller
+        thread that died is reported in :attr:`error_message`."""
+        ctl = self._ctl
+        self._last_state = ctl.state
+        if not ctl.running and not self.switching:
+            self._error = f"the optimizer stopped: {ctl.error or 'no reason given'}"
         return self._last_state
 
     @property
@@ -189,10 +214,7 @@ class ShapingSession:
             del self._undo[0]
 
     def _changed(self) -> None:
-        changes = self.trace.changes
-        changes.append(time.monotonic() - self._t0)
-        if len(changes) > 4 * self.trace.limit:  # a long session of drags: keep the recent ones
-            del changes[: len(changes) // 2]
+        self.trace.mark_change(time.monotonic() - self._t0)
 
     @staticmethod
     def _point(p) -> np.ndarray:

@@ -26,21 +26,25 @@ class StreamLink:
         self._rate = float(rate)
         self._options = streamer_options
         self._stack: contextlib.ExitStack | None = None
-        self._streamer: _stream.EgmStreamer | None = None
+        self._live: tuple[_stream.EgmStreamer | None, str | None] = (None, None)  # (streamer, kind)
         self._simulator: _stream.SimulatedController | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self.kind: str | None = None
         self.error: str | None = None
         self._lock = threading.Lock()
 
     @property
     def active(self) -> bool:
-        return self._streamer is not None
+        return self._live[0] is not None
+
+    @property
+    def kind(self) -> str | None:
+        """"sim" or "robot" while streaming, else None."""
+        return self._live[1]
 
     @property
     def streamer(self) -> _stream.EgmStreamer | None:
-        return self._streamer
+        return self._live[0]
 
     @property
     def simulator(self) -> _stream.SimulatedController | None:
@@ -50,7 +54,7 @@ class StreamLink:
         """Start streaming (a no-op while already streaming). RuntimeError/ValueError name the
         problem (a port in use, a bad address); nothing is left running after a failure."""
         with self._lock:
-            if self._streamer is not None:
+            if self._live[0] is not None:
                 return
             if kind not in ("sim", "robot"):
                 raise ValueError(f"stream to 'sim' or 'robot', not {kind!r}")
@@ -66,7 +70,8 @@ class StreamLink:
                 stack.close()
                 self.error = str(err)
                 raise
-            self._stack, self._streamer, self._simulator, self.kind, self.error = stack, streamer, simulator, kind, None
+            self._stack, self._simulator, self.error = stack, simulator, None
+            self._live = (streamer, kind)  # one assignment: status() never sees half of it
             self._stop.clear()
             self._thread = threading.Thread(target=self._follow, args=(streamer,), daemon=True,
                                             name="pliant-gui-stream")
@@ -86,14 +91,14 @@ class StreamLink:
                 self._thread.join()
             if self._stack is not None:
                 self._stack.close()
-            self._stack = self._streamer = self._simulator = self._thread = None
-            self.kind = None
+            self._live = (None, None)
+            self._stack = self._simulator = self._thread = None
 
     def status(self) -> dict:
         """{"active", "kind", "error", "arms": {arm: state name}, "measured": (14,) rad or None,
         "packets_in", "packets_out"} for display."""
-        s = self._streamer
-        out = {"active": s is not None, "kind": self.kind, "error": self.error, "arms": {},
+        s, kind = self._live
+        out = {"active": s is not None, "kind": kind, "error": self.error, "arms": {},
                "measured": None, "packets_in": 0, "packets_out": 0}
         if s is None:
             return out

@@ -181,6 +181,10 @@ TEST(StaticsSolver, InterruptEndsTheSolveAsAStatus) {
   solver.set_interrupt(nullptr);  // cleared: the next solve runs to convergence from where it stopped
   EXPECT_TRUE(solver.solve().converged());
   EXPECT_GT((solver.positions() - start).norm(), 0.0);
+  solver.set_interrupt([] { return true; });  // a state already solved is reported as such
+  const StaticsSummary again = solver.solve();
+  EXPECT_EQ(again.status, StaticsStatus::CONVERGED) << again.brief_report();
+  EXPECT_EQ(again.iterations, 0);
 }
 
 TEST(StaticsSolver, OptionsAreValidated) {
