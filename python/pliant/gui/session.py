@@ -90,6 +90,7 @@ class ShapingSession:
         self._num_control_points = max(2, int(num_control_points))
         self._switching: threading.Thread | None = None
         self._error: str | None = None
+        self._dead: str | None = None
         self.trace = Trace()
         self._t0 = time.monotonic()
         self._ctl = self._make_controller(method)
@@ -164,13 +165,16 @@ class ShapingSession:
         thread that died is reported in :attr:`error_message`."""
         ctl = self._ctl
         self._last_state = ctl.state
-        if not ctl.running and not self.switching:
-            self._error = f"the optimizer stopped: {ctl.error or 'no reason given'}"
+        # dead only if it is still the current one once no switch is under way (a switch
+        # stops the old controller before it publishes the new one)
+        dead = not ctl.running and not self.switching and ctl is self._ctl
+        self._dead = f"the optimizer stopped: {ctl.error or 'no reason given'}" if dead else None
         return self._last_state
 
     @property
     def error_message(self) -> str | None:
-        return self._error
+        """Why the optimizer is not running (its thread failed) or the last switch failed."""
+        return self._dead or self._error
 
     def sample(self) -> None:
         """Append the current error to the trace (the GUI calls this at its refresh rate)."""
