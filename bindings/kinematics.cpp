@@ -126,6 +126,14 @@ void bind_kinematics(nb::module_& m) {
       },
       "model"_a, "data"_a, "link"_a, "offset"_a,
       "6 x nq Jacobian [linear velocity of the frame origin; angular velocity], both in world axes.");
+  m.def(
+      "frame_jacobian",  // the link frame itself: no 4x4 to convert (about 1 us of a 1.3 us call)
+      [](const RobotModel& model, const RobotData& data, int link) {
+        Mat6X J(6, model.nq());
+        frame_jacobian(model, data, link, Eigen::Isometry3d::Identity(), J);
+        return J;
+      },
+      "model"_a, "data"_a, "link"_a, "The same for the link frame itself.");
 
   // Timing loop in C++ for `pliant bench kinematics` (Python call overhead would dominate).
   m.def(

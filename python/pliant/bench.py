@@ -149,12 +149,11 @@ def run_kinematics(repeats: int) -> list[dict]:
              "fk_max_difference": ""}]
 
     data = kin.RobotData(yumi.model)
-    eye = np.eye(4)
 
     def ours():
         kin.forward_kinematics(yumi.model, data, q)
         for link in links:
-            kin.frame_jacobian(yumi.model, data, link, eye)
+            kin.frame_jacobian(yumi.model, data, link)
 
     t_ours = _median_call_us(ours, n // 4)
     rows.append({"case": "yumi 14 dof", "implementation": "pliant (Python calls)", "fk_us": float("nan"),

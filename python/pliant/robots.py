@@ -167,8 +167,9 @@ class Robot:
     def frame_jacobian(self, q, link: str | int, offset=None) -> np.ndarray:
         """(6, nq) Jacobian of a frame attached to a link (``offset`` (4, 4) in the link frame)."""
         self._fk(q)
-        T = np.eye(4) if offset is None else np.asarray(offset, dtype=np.float64)
-        return _kin.frame_jacobian(self.model, self._data, self.link_index(link), T)
+        if offset is None:
+            return _kin.frame_jacobian(self.model, self._data, self.link_index(link))
+        return _kin.frame_jacobian(self.model, self._data, self.link_index(link), np.asarray(offset, dtype=np.float64))
 
     # --- collisions ---------------------------------------------------------------------------
     def _need_collision(self) -> CollisionModel:

@@ -100,6 +100,7 @@ def test_jacobians_match_finite_differences(yumi):
             p = rng.uniform(-0.05, 0.05, 3)
             J = yumi.point_jacobian(q, link, p)
             F = yumi.frame_jacobian(q, link)
+            np.testing.assert_array_equal(F, yumi.frame_jacobian(q, link, np.eye(4)))  # both bindings
             P = yumi.points_jacobian(q, link, np.vstack([p, np.zeros(3)]))
             np.testing.assert_allclose(P[:3], J, atol=1e-15)
             np.testing.assert_allclose(P[3:], F[:3], atol=1e-15)
