@@ -411,6 +411,34 @@ def test_dragging_a_handle_moves_its_target_and_undo_restores_it(browser_app):
     assert not errors, errors
 
 
+def target_fields(page, shown):
+    """The three number inputs of the panel's "Target (m)", found by the values they show."""
+    inputs = page.locator("input")
+    values = [inputs.nth(i).input_value() for i in range(inputs.count())]
+    i = next((i for i in range(len(values) - 2) if values[i:i + 3] == shown), None)
+    return None if i is None else [inputs.nth(i + k) for k in range(3)]
+
+
+def test_typing_the_selected_target_moves_it(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    (node, before), = session.targets.items()
+    app._select(node)  # as a click on its handle does
+    shown = [f"{v:.3f}" for v in before]
+    assert wait_for(lambda: target_fields(page, shown) is not None, 10), "the panel does not show the target"
+    z = target_fields(page, shown)[2]
+    z.click()  # as a user types: select the field's text, type, leave the field
+    z.press("Control+A")
+    z.type(f"{before[2] + 0.02:.3f}", delay=30)
+    z.press("Tab")
+    assert wait_for(lambda: abs(session.targets[node][2] - round(before[2] + 0.02, 3)) < 1e-9, 10), \
+        f"typed, but the target is {session.targets[node]}"
+    np.testing.assert_allclose(session.targets[node][:2], before[:2])
+    page.get_by_role("button", name="Undo").click()
+    assert wait_for(lambda: np.linalg.norm(session.targets[node] - before) < 1e-9, 10)
+    assert not errors, errors
+
+
 def test_centerline_mode_from_the_panel(browser_app):
     app, page, client, errors = browser_app
     session = app.session

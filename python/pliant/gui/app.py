@@ -67,6 +67,7 @@ class GuiApp:
         self._selected: int | None = None
         self._drag: tuple[int, np.ndarray] | None = None  # (node, offset from grab point to target)
         self._cp_drag: tuple[int, np.ndarray] | None = None
+        self._typing: tuple[int, float] | None = None  # (node, time) of the last typed target edit
         self._target_handles: dict[int, object] = {}
         self._arrow_count = -1
         self._plotted = 0
@@ -374,7 +375,12 @@ class GuiApp:
         current = self.session.targets.get(node)
         if current is None or np.allclose(p, current, rtol=0.0, atol=1e-9):
             return  # the echo of our own display update, not an edit
-        self.session.begin_edit()
+        # the browser sends every keystroke ("0", "0.3", "0.35"): typing into one target within
+        # a moment is one undo step
+        now = time.monotonic()
+        if self._typing is None or self._typing[0] != node or now - self._typing[1] > 1.5:
+            self.session.begin_edit()
+        self._typing = (node, now)
         self.session.move_target(node, p)
 
     def _on_remove_selected(self, event) -> None:
