@@ -95,9 +95,7 @@ class Controller:
         opts.optimizer = make_options(method, **optimizer_options)
         opts.smoothness_weight = float(smoothness_weight)
         opts.idle_wait = float(idle_wait)
-        if not interrupt_after >= 0:
-            raise ValueError(f"interrupt_after must be >= 0 seconds, got {interrupt_after}")
-        opts.interrupt_after = float(interrupt_after)
+        opts.interrupt_after = float(interrupt_after)  # validated by the C++ controller
         self._core = _ctl.InteractiveController(scene.core, extra, self.centerline, opts)
         self._targets: dict[int, np.ndarray] = {}
 

@@ -92,9 +92,12 @@ class GuiApp:
     def start(self) -> "GuiApp":
         """Start redrawing in a background thread (serve() does this and blocks)."""
         if self._thread is None:
-            self._thread = threading.Thread(target=self._loop, daemon=True, name="pliant-gui-refresh")
+            self._thread = threading.Thread(target=self._repeat, args=(self._period, self.refresh, "display"),
+                                            daemon=True, name="pliant-gui-refresh")
             self._thread.start()
-            self._plot_thread = threading.Thread(target=self._plot_loop, daemon=True, name="pliant-gui-plot")
+            # its own thread: drawing the plot (about 0.1 s) must not stall the 3D view
+            self._plot_thread = threading.Thread(target=self._repeat, args=(0.5, self.redraw_plot, "plot"),
+                                                 daemon=True, name="pliant-gui-plot")
             self._plot_thread.start()
         return self
 
@@ -126,20 +129,12 @@ class GuiApp:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _loop(self) -> None:
-        while not self._stop.wait(self._period):
+    def _repeat(self, period: float, draw: Callable[[], None], what: str) -> None:
+        while not self._stop.wait(period):
             try:
-                self.refresh()
+                draw()
             except Exception as err:  # keep drawing; say what went wrong
-                self._message = f"display error: {err}"
-
-    def _plot_loop(self) -> None:
-        # its own thread: drawing the plot (tens of ms) must not stall the 3D view
-        while not self._stop.wait(0.5):
-            try:
-                self.redraw_plot()
-            except Exception as err:
-                self._message = f"plot error: {err}"
+                self._message = f"{what} error: {err}"
 
     def redraw_plot(self) -> None:
         """Redraw the error plot if the trace grew since the last time."""
@@ -402,7 +397,7 @@ class GuiApp:
         """Redraw everything from the controller's latest state (called at ``rate`` Hz)."""
         session = self.session
         st = session.state()
-        session.sample()
+        session.sample(st)
         x = np.asarray(st.x)
         poses = self._robot.forward_kinematics(st.theta)
         targets = session.targets
@@ -456,13 +451,15 @@ class GuiApp:
             return
         sc = self.server.scene
         active = self.session.mode == "centerline"
+        if not active and self._curve is not None:  # hidden: nothing to recompute
+            self._show_centerline(False)
+            return
         current = self.session.centerline_now(x)
         if self._current_line is None:
             self._current_line = sc.add_spline_catmull_rom("/centerline/current", points=current,
                                                            color=CURRENT_LINE, thickness=0.002)
         else:
             self._current_line.points = current
-        self._current_line.visible = active
         cps = self.session.control_points
         curve = self.session.curve()
         if self._curve is None:
@@ -476,9 +473,11 @@ class GuiApp:
             self._curve.points = curve
             for h, p in zip(self._cp_handles, cps):
                 h.position = p
-        self._curve.visible = active
-        for h in self._cp_handles:
-            h.visible = active
+        self._show_centerline(active)
+
+    def _show_centerline(self, active: bool) -> None:
+        for node in [self._current_line, self._curve, *self._cp_handles]:
+            node.visible = active
         opacity = 0.4 if active else None  # the target curve runs inside the bar: see through it
         if self._mesh.opacity != opacity:
             self._mesh.opacity = opacity

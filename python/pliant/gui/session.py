@@ -176,9 +176,10 @@ class ShapingSession:
         """Why the optimizer is not running (its thread failed) or the last switch failed."""
         return self._dead or self._error
 
-    def sample(self) -> None:
-        """Append the current error to the trace (the GUI calls this at its refresh rate)."""
-        self.trace.add(time.monotonic() - self._t0, self.state().error)
+    def sample(self, state=None) -> None:
+        """Append the error of ``state`` (default: the latest) to the trace (the GUI calls this
+        at its refresh rate with the state it draws)."""
+        self.trace.add(time.monotonic() - self._t0, (self.state() if state is None else state).error)
 
     @property
     def mode(self) -> str:
