@@ -68,6 +68,7 @@ class GuiApp:
         self._drag: tuple[int, np.ndarray] | None = None  # (node, offset from grab point to target)
         self._cp_drag: tuple[int, np.ndarray] | None = None
         self._typing: tuple[int, float] | None = None  # (node, time) of the last typed target edit
+        self._shown_target: tuple[int, np.ndarray] | None = None  # what the target field was last given
         self._target_handles: dict[int, object] = {}
         self._arrow_count = -1
         self._plotted = 0
@@ -357,8 +358,11 @@ class GuiApp:
             self._sel_pos.disabled = self._sel_remove.disabled = True
         else:
             self._sel_text.content = f"node **{node}**"
-            shown = np.asarray(self._sel_pos.value, dtype=np.float64)
-            if not np.allclose(shown, targets[node], rtol=0.0, atol=5e-4):
+            # push only when the target itself moved (a drag, undo): comparing with the field's
+            # value would overwrite a keystroke that arrived just before its callback ran
+            shown = self._shown_target
+            if shown is None or shown[0] != node or not np.allclose(shown[1], targets[node], rtol=0.0, atol=5e-4):
+                self._shown_target = (node, targets[node].copy())
                 self._sel_pos.value = tuple(float(v) for v in targets[node])
             self._sel_pos.disabled = self._sel_remove.disabled = False
 
@@ -377,6 +381,7 @@ class GuiApp:
             self.session.begin_edit()
         self._typing = (node, now)
         self.session.move_target(node, p)
+        self._shown_target = (node, p.copy())  # the field already shows it (set after the move: see _select)
 
     def _on_remove_selected(self, event) -> None:
         if self._selected is not None:
