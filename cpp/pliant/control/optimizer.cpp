@@ -107,6 +107,9 @@ OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX&
       accept(problem, f, g);
       return OptimizerStatus::MAX_ITERATIONS;
     }
+    // the same objective bit for bit: the equilibrium did not move at the statics tolerance, so
+    // no shorter step can do better
+    if (f == f_) break;
   }
   return_to_current(problem);
   return OptimizerStatus::LINE_SEARCH_FAILED;
@@ -313,7 +316,8 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       // predicted decrease of the local quadratic model
       const double predicted = -(g_.dot(step) + 0.5 * step.dot(H * step));
       return_to_current(problem);
-      if (problem.evaluate(trial, &f, &g, true) && f < f_) {
+      const bool solved = problem.evaluate(trial, &f, &g, true);
+      if (solved && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
         accept(problem, f, g);
         // Nielsen's damping update: shrink mu smoothly with the gain ratio
@@ -323,6 +327,7 @@ class LevenbergMarquardt final : public ThetaOptimizer {
         (void)n;
         return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
       }
+      if (solved && f == f_) break;  // the equilibrium did not move at the statics tolerance
       mu_ *= nu_;
       nu_ *= 2.0;
     }
