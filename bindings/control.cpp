@@ -308,7 +308,14 @@ void bind_control(nb::module_& m) {
       .def_rw("lbfgs_memory", &OptimizerOptions::lbfgs_memory)
       .def_rw("max_line_search_steps", &OptimizerOptions::max_line_search_steps)
       .def_rw("armijo", &OptimizerOptions::armijo)
-      .def_rw("initial_damping", &OptimizerOptions::initial_damping);
+      .def_rw("initial_damping", &OptimizerOptions::initial_damping)
+      .def(
+          "validate",
+          [](const OptimizerOptions& o) {
+            std::string why;
+            if (!o.is_valid(&why)) throw std::invalid_argument("OptimizerOptions: " + why);
+          },
+          "raise ValueError naming the first field out of range");
 
   nb::class_<HistoryEntry>(m, "HistoryEntry")
       .def_ro("time", &HistoryEntry::time)

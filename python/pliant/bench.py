@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import resource
 import statistics
 import subprocess
@@ -235,6 +236,10 @@ _written: set = set()
 
 
 def main(args) -> int:
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
     if getattr(args, "case", None) is not None:
         print(json.dumps(_statics_case(args.case, args.repeats)))
         return 0

@@ -7,6 +7,8 @@ Exit codes: 0 success, 1 the computation ran but failed (e.g. statics did not co
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -16,6 +18,39 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 class UsageError(Exception):
     """A user mistake: reported in one line, exit code 2."""
+
+
+def check_output_file(path: str | None, option: str) -> None:
+    """Fail before any work when ``path`` (given by ``option``) cannot be written: its folder is
+    missing or not writable, or it names a folder."""
+    if not path:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{option} {path}: is a directory, not a file")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {path}: folder {parent} is not writable")
+
+
+def check_output_folder(path: str, option: str) -> None:
+    """Fail before any work when the results folder ``path`` cannot be made or written."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{option} {path}: exists and is not a folder")
+    parent = p if p.exists() else (p.parent if str(p.parent) else Path("."))
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {path}: {parent} is not writable")
+
+
+def _positive_finite(value: float, option: str) -> float:
+    if not (value > 0 and math.isfinite(value)):
+        raise UsageError(f"{option} must be a positive finite number, got {value}")
+    return value
 
 
 def _default_bar_body(mesh_path: str | None, cells_across: int | None):
@@ -48,6 +83,8 @@ def cmd_demo(args) -> int:
         raise UsageError("--cells-across must be >= 1")
     if args.method not in ("gauss_newton", "lbfgs", "bfgs", "ipopt"):
         raise UsageError(f"unknown --method {args.method!r}")
+    check_output_file(args.plot, "--plot")
+    check_output_file(args.export, "--export")
     import numpy as np
 
     from . import bench_control, control, scenes
@@ -110,6 +147,7 @@ def _convergence_plot(result, path) -> None:
 
 
 def _statics_demo(args) -> int:
+    check_output_file(args.export, "--export")
     body = _default_bar_body(args.mesh, args.cells_across)
     mesh = body.mesh
     t0 = time.perf_counter()
@@ -137,12 +175,13 @@ def _statics_demo(args) -> int:
 def cmd_pose(args) -> int:
     from . import sequence
 
+    _positive_finite(args.time_scale, "--time-scale")
     seq = sequence.load_sequence(args.sequence)
-    if not args.time_scale > 0:
-        raise UsageError("--time-scale must be positive")
     if args.stream is not None and args.time_scale != 1:
         raise UsageError("--stream runs the session in real time: leave --time-scale at 1")
     out = args.out or f"{seq.name}-results"
+    check_output_folder(out, "--out")
+    made_out = not Path(out).exists()
     print(f"pliant pose: {seq.name} ({len(seq.steps)} steps, {seq.duration:g} s of session"
           f"{f', run {1 / args.time_scale:g}x faster' if args.time_scale != 1 else ''}) -> {out}/", flush=True)
     last = [-1.0]
@@ -153,7 +192,12 @@ def cmd_pose(args) -> int:
             e = "-" if err != err else f"{err * 1e3:.2f} mm"
             print(f"  t = {t:5.1f} s   error {e}", flush=True)
 
-    r = sequence.run_sequence(seq, out, time_scale=args.time_scale, progress=progress, stream=args.stream)
+    try:
+        r = sequence.run_sequence(seq, out, time_scale=args.time_scale, progress=progress, stream=args.stream)
+    except BaseException:
+        if made_out and Path(out).is_dir() and not any(Path(out).iterdir()):
+            Path(out).rmdir()  # a failed run leaves no empty results folder behind
+        raise
     e = "-" if r.final_error != r.final_error else f"{r.final_error * 1e3:.3f} mm"
     print(f"  final: {r.final_status}, error {e}, peak joint speed {r.peak_speed_ratio():.2f} of its limit")
     print(f"  wrote joints.csv, error.csv, final.npz, final.vtu, error.png, joints.png in {out}/")
@@ -163,8 +207,9 @@ def cmd_pose(args) -> int:
 def cmd_gui(args) -> int:
     if not 0 <= args.port <= 65535:
         raise UsageError(f"--port must be in [0, 65535], got {args.port}")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError("--duration must be positive (seconds)")
+    if args.duration is not None:
+        _positive_finite(args.duration, "--duration")
+    _check_host(args.host, args.port)
     if args.method not in ("gauss_newton", "lbfgs", "bfgs"):
         raise UsageError(f"unknown --method {args.method!r} for the GUI: gauss_newton, lbfgs or bfgs "
                          "(Ipopt runs whole solves, not the GUI's continuous steps)")
@@ -195,9 +240,27 @@ def cmd_gui(args) -> int:
     return EXIT_OK
 
 
+def _check_host(host: str, port: int) -> None:
+    """The GUI's address must resolve to one of this machine's interfaces: checked before the
+    server starts, which would otherwise retry an impossible address forever."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as err:
+        raise UsageError(f"--host {host!r} is not an address this machine can serve on: {err}") from None
+    family, _, _, _, address = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind((address[0], 0))
+        except OSError as err:
+            raise UsageError(f"--host {host!r} ({address[0]}) is not an address of this machine: {err.strerror}") from None
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
+    check_output_file(args.csv, "--csv")
     return bench.main(args)
 
 
@@ -295,14 +358,21 @@ def main(argv: list[str] | None = None) -> int:
     export = getattr(args, "export", None)
     if export and Path(export).suffix.lower() not in (".npz", ".vtu"):
         parser.exit(EXIT_USAGE, f"pliant: error: --export needs a .npz or .vtu path, got {export!r}\n")
+    # The one place exceptions become exit codes: bad input -> 2, a computation that could not be
+    # done -> 1, each in one line on stderr. PLIANT_TRACEBACK=1 re-raises, for bug reports.
     try:
         return args.func(args)
-    except UsageError as err:
-        parser.exit(EXIT_USAGE, f"pliant: error: {err}\n")
-    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as err:
-        parser.exit(EXIT_USAGE, f"pliant: error: {err}\n")
     except KeyboardInterrupt:
         return 130
+    except (UsageError, ValueError, OSError) as err:
+        if os.environ.get("PLIANT_TRACEBACK"):
+            raise
+        parser.exit(EXIT_USAGE, f"pliant: error: {err}\n")
+    except (MemoryError, RuntimeError) as err:
+        if os.environ.get("PLIANT_TRACEBACK"):
+            raise
+        what = "not enough memory" if isinstance(err, MemoryError) else str(err)
+        parser.exit(EXIT_FAILED, f"pliant: error: {what or type(err).__name__}\n")
 
 
 if __name__ == "__main__":

@@ -45,7 +45,11 @@ def make_options(method: str = "lbfgs", **options) -> OptimizerOptions:
     for key, value in options.items():
         if not hasattr(o, key):
             raise ValueError(f"unknown optimizer option {key!r}; options: {', '.join(n for n in dir(o) if not n.startswith('_'))}")
-        setattr(o, key, value)
+        try:
+            setattr(o, key, value)
+        except TypeError:
+            raise ValueError(f"optimizer option {key!r}: {value!r} has the wrong type") from None
+    o.validate()
     return o
 
 

@@ -87,7 +87,8 @@ def export_state(path: str | PathLike, body, **extra) -> None:
                                  body.solver.fixed_nodes, summary.status.name if summary is not None else "NOT_SOLVED",
                                  summary.residual if summary is not None else np.nan)
         arrays.update({k: np.asarray(v) for k, v in extra.items()})
-        np.savez(path, **arrays)
+        with open(path, "wb") as f:  # a file object: savez would append ".npz" to "state.NPZ"
+            np.savez(f, **arrays)
     elif suffix == ".vtu":
         anchored = np.zeros(body.mesh.num_nodes, dtype=np.float64)
         anchored[nodes] = 1.0
@@ -105,8 +106,16 @@ def export_state(path: str | PathLike, body, **extra) -> None:
 
 def load_state(path: str | PathLike) -> dict:
     """Read an exported ``.npz`` back into a dict of numpy arrays (scalars as 0-d arrays)."""
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+    try:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError("holds a single array, not an exported state")
+        with data:
+            return {k: data[k] for k in data.files}
+    except (ValueError, OSError, EOFError) as err:
+        if isinstance(err, FileNotFoundError):
+            raise
+        raise ValueError(f"load_state: {path} is not a pliant state (.npz): {err}") from None
 
 
 def export_scene(path: str | PathLike, scene, objective=None, **extra) -> None:
@@ -153,7 +162,8 @@ def export_scene(path: str | PathLike, scene, objective=None, **extra) -> None:
             arrays["centerline_targets"] = np.concatenate(c_targets)
             arrays["centerline_centers"] = np.concatenate(c_centers)
         arrays.update({k: np.asarray(v) for k, v in extra.items()})
-        np.savez(path, **arrays)
+        with open(path, "wb") as f:  # a file object: savez would append ".npz" to "state.NPZ"
+            np.savez(f, **arrays)
     elif suffix == ".vtu":
         flags = np.zeros(scene.mesh.num_nodes)
         flags[gripped] = 1.0

@@ -45,7 +45,7 @@ import yaml
 
 __all__ = ["Sequence", "Step", "SequenceError", "load_sequence", "run_sequence", "SequenceResult"]
 
-TOP_KEYS = {"scene", "optimizer", "duration", "sample_period", "steps", "name", "stream"}
+TOP_KEYS = {"scene", "optimizer", "duration", "sample_period", "steps", "name"}
 SCENE_KEYS = {"bar_mesh", "urdf", "grasp_links", "reference", "collision_spheres"}
 STEP_KEYS = {"at", "targets", "ramp", "centerline", "clear", "note"}
 TARGET_KEYS = {"node", "near", "target", "offset"}
@@ -53,6 +53,49 @@ TARGET_KEYS = {"node", "near", "target", "offset"}
 
 class SequenceError(ValueError):
     """A malformed sequence file: the message names the file, line and the offending key or value."""
+
+
+#: Largest sequence file read, and most YAML nodes it may expand to through aliases: a posing
+#: session is a few hundred steps; these bounds stop an alias "bomb" before it takes the memory.
+MAX_FILE_BYTES = 16 * 2**20
+MAX_YAML_NODES = 200_000
+#: Tags whose values safe YAML builds as plain data; anything else (``!!python/...``, custom
+#: ``!seconds``) is refused with its line.
+_PLAIN_TAGS = {"tag:yaml.org,2002:" + t for t in ("str", "int", "float", "bool", "null", "map", "seq", "timestamp")}
+
+
+def _check_nodes(path, root) -> None:
+    """Refuse tags that are not plain data, recursive aliases, and documents whose aliases expand
+    to more than MAX_YAML_NODES nodes, counting each alias' expansion without building it."""
+    size: dict[int, int] = {}
+    open_nodes: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        if isinstance(node, yaml.MappingNode):
+            children = [c for pair in node.value for c in pair]
+        elif isinstance(node, yaml.SequenceNode):
+            children = list(node.value)
+        else:
+            children = []
+        if children_done:
+            open_nodes.discard(key)
+            size[key] = 1 + sum(size[id(c)] for c in children)
+            if size[key] > MAX_YAML_NODES:
+                _err(path, node, f"YAML aliases expand this value to more than {MAX_YAML_NODES:,} nodes")
+            continue
+        if key in size:
+            continue
+        if node.tag not in _PLAIN_TAGS:
+            _err(path, node, f"unsupported YAML tag {node.tag!r}: a sequence holds plain values only")
+        open_nodes.add(key)
+        stack.append((node, True))
+        for c in children:
+            if id(c) in open_nodes:
+                _err(path, c, "recursive YAML alias (a value that contains itself)")
+            if id(c) not in size:
+                stack.append((c, False))
 
 
 @dataclass
@@ -88,6 +131,11 @@ def _py(node):
 
 def _number(path, node, what, positive=False):
     v = _py(node)
+    if isinstance(v, str) and isinstance(node, yaml.ScalarNode) and node.style is None:
+        try:  # YAML 1.1 reads an unquoted 1e-3 (no dot) as a string; it is plainly a number
+            v = float(v)
+        except ValueError:
+            pass
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
         _err(path, node, f"{what} must be a {'positive ' if positive else ''}finite number, got {v!r}")
     return float(v)
@@ -104,7 +152,12 @@ def _point(path, node, what):
 def _mapping(path, node, what):
     if not isinstance(node, yaml.MappingNode):
         _err(path, node, f"{what} must be a mapping")
-    return {k.value: (k, v) for k, v in node.value}
+    items = {}
+    for k, v in node.value:
+        if k.value in items:
+            _err(path, k, f"duplicate key {k.value!r} in {what} (first on line {items[k.value][0].start_mark.line + 1})")
+        items[k.value] = (k, v)
+    return items
 
 
 def _check_keys(path, items, allowed, what):
@@ -165,18 +218,43 @@ def _scene_mapping(path, node) -> dict:
     return scene
 
 
+def _name(path, node) -> str:
+    """The sequence's name: it names the default results folder, so a plain file name only."""
+    v = _py(node)
+    if not isinstance(v, (str, int, float)) or isinstance(v, bool):
+        _err(path, node, f"name must be a plain text, got {type(v).__name__}")
+    v = str(v)
+    if not v or len(v) > 200 or v in (".", "..") or any(c in v for c in "/\\\0"):
+        _err(path, node, f"name must be a file name of 1-200 characters without / or \\ (it names the results "
+                         f"folder), got {v[:60]!r}")
+    return v
+
+
 def load_sequence(path) -> Sequence:
     """Parse and check a sequence file. @raises SequenceError, FileNotFoundError."""
     path = str(path)
-    text = Path(path).read_text()
+    if Path(path).is_dir():
+        raise SequenceError(f"{path}: is a directory, not a sequence file")
+    if Path(path).stat().st_size > MAX_FILE_BYTES:
+        raise SequenceError(f"{path}: {Path(path).stat().st_size:,} bytes; a sequence file is at most {MAX_FILE_BYTES:,}")
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SequenceError(f"{path}: not UTF-8 text (byte {e.start})") from None
     try:
         root = yaml.compose(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         raise SequenceError(f"{path}:{mark.line + 1 if mark else 0}: malformed YAML: {getattr(e, 'problem', e)}") from None
+    except RecursionError:
+        raise SequenceError(f"{path}: YAML nested too deeply") from None
     if root is None:
         raise SequenceError(f"{path}:1: empty sequence file")
+    _check_nodes(path, root)
     top = _mapping(path, root, "the sequence")
+    if "stream" in top:
+        _err(path, top["stream"][0], "streaming is chosen when the sequence runs (pliant pose --stream TARGET, "
+                                     "or run_sequence(stream=...)), not in the file")
     _check_keys(path, top, TOP_KEYS, "the sequence")
     if "steps" not in top:
         _err(path, root, "missing key 'steps'")
@@ -264,7 +342,7 @@ def load_sequence(path) -> Sequence:
     duration = _number(path, top["duration"][1], "duration", True) if "duration" in top else steps[-1].at + 2.0
     if duration < steps[-1].at:
         _err(path, top["duration"][1], f"duration {duration} ends before the last step at {steps[-1].at}")
-    name = str(_py(top["name"][1])) if "name" in top else Path(path).stem
+    name = _name(path, top["name"][1]) if "name" in top else Path(path).stem
     return Sequence(path, scene, optimizer, duration, sample_period, steps, name)
 
 

@@ -10,8 +10,17 @@ namespace pliant {
 namespace {
 
 // Kept-cell mask over a hex grid; nodes touched by no kept cell are dropped and renumbered.
+// Largest grid the generators build: 6 tets a cell, so 5 million cells are 30 million tets (about
+// 1 GB of mesh alone and far beyond what statics can factorize in memory here). Checked before
+// anything is allocated, so a typo in a cell count is an error, not an out-of-memory crash.
+constexpr double kMaxGridCells = 5e6;
+
 TetMesh hex_grid_to_tets(const Vec3& origin, const Vec3& cell_size, const std::array<int, 3>& cells,
                          const std::function<bool(int, int, int)>& keep) {
+  const double total = static_cast<double>(cells[0]) * cells[1] * cells[2];
+  if (total > kMaxGridCells)
+    throw_invalid("mesh generator: ", cells[0], " x ", cells[1], " x ", cells[2], " = ", total,
+                  " cells (", 6 * total, " tetrahedra) exceeds the limit of ", kMaxGridCells, " cells");
   const int nx = cells[0] + 1, ny = cells[1] + 1, nz = cells[2] + 1;
   auto grid_id = [&](int i, int j, int k) { return (static_cast<Index>(k) * ny + j) * nx + i; };
   std::vector<Index> node_id(static_cast<size_t>(nx) * ny * nz, -1);

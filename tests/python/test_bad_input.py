@@ -1,0 +1,181 @@
+"""Bad input, as a careless user gives it: each case gets a clear error naming the problem (exit 2
+and one line from the CLI, no traceback), and never a hang, a crash or a silent acceptance."""
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import pliant
+from pliant import sequence
+
+SEQ = "name: tiny\nduration: 0.5\nsteps:\n  - at: 0.0\n    note: hold\n"
+
+
+def run(*args, timeout=120):
+    env = {k: v for k, v in os.environ.items() if k != "PLIANT_TRACEBACK"}
+    return subprocess.run([sys.executable, "-m", "pliant.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def one_line_error(r, code, *words):
+    assert r.returncode == code, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("pliant: error:"), r.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+# ---- the CLI --------------------------------------------------------------------------------------
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full to play a full disk")
+def test_a_full_disk_is_one_line_exit_2(tmp_path):
+    full = tmp_path / "state.npz"
+    full.symlink_to("/dev/full")
+    one_line_error(run("demo", "--statics", "--export", str(full)), 2, "No space left")
+
+
+def test_output_paths_are_checked_before_any_work(tmp_path):
+    seq = tmp_path / "s.yaml"
+    seq.write_text(SEQ)
+    taken = tmp_path / "taken"
+    taken.write_text("not a folder")
+    t0 = time.perf_counter()
+    one_line_error(run("pose", str(seq), "--out", str(taken)), 2, "exists and is not a folder")
+    one_line_error(run("demo", "--plot", str(tmp_path / "no" / "such" / "dir.png")), 2, "does not exist")
+    one_line_error(run("demo", "--export", str(tmp_path)), 2, ".npz or .vtu")
+    one_line_error(run("bench", "--csv", str(tmp_path / "missing" / "b.csv")), 2, "does not exist")
+    assert taken.read_text() == "not a folder"
+    assert time.perf_counter() - t0 < 60  # refused up front, not after a computation
+
+
+def test_nonsense_numbers_are_refused(tmp_path):
+    seq = tmp_path / "s.yaml"
+    seq.write_text(SEQ)
+    one_line_error(run("pose", str(seq), "--time-scale", "inf"), 2, "--time-scale")
+    one_line_error(run("pose", str(seq), "--time-scale", "nan"), 2, "--time-scale")
+    one_line_error(run("demo", "--cells-across", "400"), 2, "exceeds the limit")
+    one_line_error(run("bench", "kinematics", "--repeats", "0"), 2, "--repeats")
+    r = run("bench", "stream", "--duration", "-1")
+    one_line_error(r, 2, "--duration")
+    assert r.stdout.strip() == ""
+
+
+def test_gui_on_an_impossible_address_exits_at_once():
+    for host in ("999.1.1.1", "no-such-host.invalid"):
+        one_line_error(run("gui", "--host", host, "--duration", "5", timeout=60), 2, "--host", host)
+
+
+def test_export_writes_exactly_the_path_it_prints(tmp_path):
+    path = tmp_path / "state.NPZ"
+    r = run("demo", "--statics", "--export", str(path))
+    assert r.returncode == 0, r.stderr
+    assert path.is_file() and not (tmp_path / "state.NPZ.npz").exists()
+    assert str(path) in r.stdout
+    assert pliant.load_state(path)["positions"].shape[1] == 3
+
+
+def test_a_failed_pose_leaves_no_empty_results_folder(tmp_path):
+    seq = tmp_path / "s.yaml"
+    seq.write_text("steps:\n  - at: 0.0\n    targets:\n      - {node: 999999, target: [0.4, 0.0, 0.4]}\n")
+    out = tmp_path / "results"
+    one_line_error(run("pose", str(seq), "--out", str(out)), 2, "999999")
+    assert not out.exists()
+
+
+# ---- sequence files -------------------------------------------------------------------------------
+
+def load(tmp_path, text, name="s.yaml"):
+    path = tmp_path / name
+    path.write_bytes(text.encode() if isinstance(text, str) else text)
+    return sequence.load_sequence(path)
+
+
+@pytest.mark.parametrize("text, line, words", [
+    ("name: !!python/object/apply:os.system ['true']\nsteps: [{at: 0, note: x}]\n", 1, "unsupported YAML tag"),
+    ("steps:\n  - at: !seconds 3\n    note: x\n", 2, "'!seconds'"),
+    ("steps: [{at: 0, note: x}]\nduration: 3\nduration: 4\n", 3, "duplicate key 'duration'"),
+    ("steps:\n  - at: 0\n    at: 1\n", 3, "duplicate key 'at'"),
+    ("stream: sim\nsteps: [{at: 0, note: x}]\n", 1, "pliant pose --stream"),
+    ("name: ../escaped\nsteps: [{at: 0, note: x}]\n", 1, "file name"),
+    ("name: a/b\nsteps: [{at: 0, note: x}]\n", 1, "file name"),
+    ("optimizer: {max_step: -1}\nsteps: [{at: 0, note: x}]\n", 1, "max_step"),
+    ("optimizer: {max_iterations: many}\nsteps: [{at: 0, note: x}]\n", 1, "max_iterations"),
+    ("a: &a [*a]\nsteps: [{at: 0, note: x}]\n", 1, "recursive"),
+])
+def test_sequence_errors_name_file_and_line(tmp_path, text, line, words):
+    with pytest.raises(sequence.SequenceError) as e:
+        load(tmp_path, text)
+    msg = str(e.value)
+    assert msg.startswith(f"{tmp_path / 's.yaml'}:{line}:"), msg
+    assert words in msg, msg
+
+
+def alias_bomb(levels=12):
+    lines = ['l0: &l0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    lines += [f"l{i}: &l{i} [{','.join(['*l' + str(i - 1)] * 9)}]" for i in range(1, levels)]
+    return lines
+
+
+@pytest.mark.parametrize("key", ["name", "note"])
+def test_alias_bombs_are_refused_before_they_expand(tmp_path, key):
+    # 9^12 = 2.8e11 strings if expanded; refused from the node graph in well under a second of CPU
+    bomb = alias_bomb()
+    last = bomb[-1].split(":")[0]
+    if key == "name":
+        text = "\n".join(["defs:"] + ["  " + b for b in bomb]) + f"\nname: *{last}\nsteps: [{{at: 0, note: x}}]\n"
+    else:
+        text = "\n".join(["defs:"] + ["  " + b for b in bomb]) + f"\nsteps:\n  - at: 0\n    note: *{last}\n"
+    t0 = time.process_time()
+    with pytest.raises(sequence.SequenceError, match="expand"):
+        load(tmp_path, text)
+    assert time.process_time() - t0 < 5
+
+
+def test_sequence_file_oddities(tmp_path):
+    with pytest.raises(sequence.SequenceError, match="not UTF-8"):
+        load(tmp_path, b"name: caf\xe9\nsteps: [{at: 0, note: x}]\n")
+    with pytest.raises(sequence.SequenceError, match="directory"):
+        sequence.load_sequence(tmp_path)
+    # YAML 1.1 reads 1e-3 (no dot) as a string: a user means the number
+    seq = load(tmp_path, "sample_period: 1e-3\nsteps: [{at: 0, note: x}]\n")
+    assert seq.sample_period == 1e-3
+    with pytest.raises(sequence.SequenceError, match="sample_period"):
+        load(tmp_path, "sample_period: '1e-3x'\nsteps: [{at: 0, note: x}]\n")
+
+
+# ---- the library ----------------------------------------------------------------------------------
+
+def test_huge_generated_meshes_are_refused_before_allocating():
+    t0 = time.process_time()
+    with pytest.raises(ValueError, match="exceeds the limit"):
+        pliant.make_box([1.0, 1.0, 1.0], [100000, 100000, 100000])
+    with pytest.raises(ValueError, match="exceeds the limit"):
+        pliant.make_bar(400)
+    assert time.process_time() - t0 < 1
+    assert pliant.make_bar(12).num_tets == 93312  # the largest shipped size still builds
+
+
+def test_load_state_names_the_file(tmp_path):
+    bad = tmp_path / "notes.txt"
+    bad.write_text("hello")
+    with pytest.raises(ValueError, match="notes.txt"):
+        pliant.load_state(bad)
+    one = tmp_path / "one.npy"
+    np.save(one, np.zeros(3))
+    with pytest.raises(ValueError, match="one.npy"):
+        pliant.load_state(one)
+
+
+def test_optimizer_options_are_checked_where_they_are_made():
+    from pliant import control
+
+    with pytest.raises(ValueError, match="max_step"):
+        control.make_options("lbfgs", max_step=-1.0)
+    with pytest.raises(ValueError, match="max_iterations"):
+        control.make_options("lbfgs", max_iterations="many")
+    assert control.make_options("bfgs", max_step=0.1).max_step == 0.1
