@@ -935,7 +935,9 @@ def read_vtu(path: PathLike) -> TetMeshData:
     conn_el = _child_array(ctx, piece, "Cells", "connectivity")
     offsets_el = _child_array(ctx, piece, "Cells", "offsets")
     types_el = _child_array(ctx, piece, "Cells", "types")
-    connectivity, conn_line = _read_data_array(ctx, conn_el, None, "connectivity", components=1)
+    # no VTK cell has more than 27 points (the triquadratic hexahedron)
+    connectivity, conn_line = _read_data_array(ctx, conn_el, None, "connectivity", components=1,
+                                               max_values=27 * ncells)
     offsets, offset_line = _read_data_array(ctx, offsets_el, ncells, "offsets", components=1)
     types, _ = _read_data_array(ctx, types_el, ncells, "types", components=1)
     for element, array in ((conn_el, connectivity), (offsets_el, offsets), (types_el, types)):
@@ -1086,14 +1088,17 @@ def _read_attribute_arrays(ctx: _VtuContext, container: ET.Element | None, rows:
 
 
 def _read_data_array(
-    ctx: _VtuContext, element: ET.Element, rows: int | None, what: str, components: int | None = None
+    ctx: _VtuContext, element: ET.Element, rows: int | None, what: str, components: int | None = None,
+    max_values: int | None = None,
 ) -> tuple[np.ndarray, LineOf]:
     """Decode one DataArray.
 
     Returns the values, shape (rows,) or (rows, k) for k components (flat
     when ``rows`` is None), in native byte order, and a function mapping a
     flat value index to its line (None inside binary payloads).
-    ``components``, if given, is the required NumberOfComponents.
+    ``components``, if given, is the required NumberOfComponents. ``max_values`` bounds a flat
+    array's size: with it (or ``rows``) a binary header announcing more data is refused before
+    anything is decompressed.
     """
     name = element.get("Name", what)
     line = ctx.xml.lines[element]
@@ -1131,7 +1136,8 @@ def _read_data_array(
                 stream = _base64_stream(ctx.appended[offset:].decode("ascii", "replace"), ctx, error)
             else:
                 error(f"unknown AppendedData encoding {ctx.appended_encoding!r}")
-        payload = _unpack_binary(stream, ctx, error)
+        most = rows * width if rows is not None else max_values
+        payload = _unpack_binary(stream, ctx, error, None if most is None else most * dtype.itemsize)
         if len(payload) % dtype.itemsize:
             error(f"binary payload of {len(payload)} bytes is not a multiple of the {type_name} size", None)
         values = np.frombuffer(payload, dtype=dtype.newbyteorder(ctx.byte_order)).astype(dtype)
@@ -1193,7 +1199,8 @@ def _base64_stream(text: str, ctx: _VtuContext, error: Callable[..., NoReturn]) 
     return decode(text[: 4 * math.ceil(total / 3)])[:total]
 
 
-def _unpack_binary(stream: bytes | memoryview, ctx: _VtuContext, error: Callable[..., NoReturn]) -> bytes:
+def _unpack_binary(stream: bytes | memoryview, ctx: _VtuContext, error: Callable[..., NoReturn],
+                   max_bytes: int | None = None) -> bytes:
     """Strip the VTK binary header and decompress: returns the raw values.
 
     Uncompressed layout: ``[nbytes] data``. Compressed layout: ``[nblocks,
@@ -1213,8 +1220,14 @@ def _unpack_binary(stream: bytes | memoryview, ctx: _VtuContext, error: Callable
             error(f"binary payload is truncated: header announces {nbytes} bytes, {len(stream) - size} present", None)
         return bytes(stream[size : size + nbytes])
     nblocks = header(1)[0]
+    if 3 + nblocks > len(stream) // size:
+        error(f"binary header announces {nblocks} compressed blocks, more than the payload can hold", None)
     values = header(3 + nblocks)
     block_size, last_size, compressed_sizes = values[1], values[2], values[3:]
+    announced = block_size * max(nblocks - 1, 0) + (last_size or block_size) * (nblocks > 0)
+    if max_bytes is not None and announced > max_bytes:
+        error(f"binary header announces {announced:,} bytes of data where the array holds at most "
+              f"{max_bytes:,}", None)
     position = (3 + nblocks) * size
     blocks = []
     for i, compressed_size in enumerate(compressed_sizes):

@@ -179,3 +179,32 @@ def test_optimizer_options_are_checked_where_they_are_made():
     with pytest.raises(ValueError, match="max_iterations"):
         control.make_options("lbfgs", max_iterations="many")
     assert control.make_options("bfgs", max_step=0.1).max_step == 0.1
+
+
+def test_a_vtu_zlib_bomb_is_refused_before_inflating(tmp_path):
+    import base64
+    import struct
+    import zlib
+
+    block = 1 << 20
+    nblocks = 3072  # the header announces 3 GiB of point coordinates for 5 points
+    one = zlib.compress(b"\0" * block, 9)
+    head = struct.pack("<" + "Q" * (3 + nblocks), nblocks, block, 0, *([len(one)] * nblocks))
+    payload = base64.b64encode(head).decode() + base64.b64encode(one * nblocks).decode()
+    path = tmp_path / "bomb.vtu"
+    path.write_text(f"""<?xml version="1.0"?>
+<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64" compressor="vtkZLibDataCompressor">
+  <UnstructuredGrid><Piece NumberOfPoints="5" NumberOfCells="1">
+    <Points><DataArray type="Float64" NumberOfComponents="3" format="binary">{payload}</DataArray></Points>
+    <Cells>
+      <DataArray type="Int64" Name="connectivity" format="ascii">0 1 2 3</DataArray>
+      <DataArray type="Int64" Name="offsets" format="ascii">4</DataArray>
+      <DataArray type="UInt8" Name="types" format="ascii">10</DataArray>
+    </Cells>
+  </Piece></UnstructuredGrid>
+</VTKFile>
+""")
+    t0 = time.process_time()
+    with pytest.raises(ValueError, match="bomb.vtu.*announces 3,221,225,472 bytes"):
+        pliant.load_mesh(path)
+    assert time.process_time() - t0 < 10
