@@ -602,8 +602,11 @@ def _read_msh2_elements(cursor: _MshLines, state: _MshState, total: int) -> None
         if etype != _GMSH_TET:
             state.other_types.add(etype)
             continue
-        if ntags < 0 or len(parts) - 3 - ntags != 4:
-            cursor.error(line, f"expected 4 node tags for a tetrahedron, got {len(parts) - 3 - max(ntags, 0)}")
+        if ntags < 0:
+            cursor.error(line, f"the number of element tags must be >= 0, got {ntags}")
+        if len(parts) - 3 - ntags != 4:
+            cursor.error(line, f"a tetrahedron line has 3 + {ntags} tags + 4 nodes = {7 + ntags} numbers, "
+                               f"got {len(parts)}")
         values = [cursor.to_int(line, p, "an element line") for p in parts]
         tags.append(values[0])
         physical.append(values[3] if ntags >= 1 else 0)

@@ -208,3 +208,15 @@ def test_a_vtu_zlib_bomb_is_refused_before_inflating(tmp_path):
     with pytest.raises(ValueError, match="bomb.vtu.*announces 3,221,225,472 bytes"):
         pliant.load_mesh(path)
     assert time.process_time() - t0 < 10
+
+
+@pytest.mark.parametrize("element, words", [
+    ("1 4 -1 1 2 3 4", "number of element tags must be >= 0, got -1"),
+    ("1 4 2 0 1 1 2 3", "3 + 2 tags + 4 nodes = 9 numbers, got 8"),
+])
+def test_msh2_element_lines_say_what_is_wrong(tmp_path, element, words):
+    path = tmp_path / "bad.msh"
+    path.write_text("$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n4\n1 0 0 0\n2 1 0 0\n3 0 1 0\n4 0 0 1\n"
+                    f"$EndNodes\n$Elements\n1\n{element}\n$EndElements\n")
+    with pytest.raises(ValueError, match=f"bad.msh:13.*{words}".replace("+", r"\+")):
+        pliant.load_mesh(path)
