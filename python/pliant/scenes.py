@@ -12,16 +12,20 @@ import numpy as np
 
 from . import control, export, robots
 from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
-from .statics import Material, StaticsOptions, STANDARD_GRAVITY
+from .statics import ANCHOR_SLIP_TOLERANCE, Material, StaticsOptions, STANDARD_GRAVITY
 
 __all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "robot_bar", "place_mesh", "grip_stiffness"]
 
 
-def grip_stiffness(mesh: TetMesh, material: Material) -> float:
-    """K = 30 E h (N/m), h the mean edge length: a gripped node stays within 2 um of its gripper
-    under the bar's weight and within 0.04 mm while the bar is bent into a strong S (Fig. 5),
-    while Newton's matrix stays well conditioned (a node's own stiffness is about E h)."""
-    return 30.0 * material.youngs_modulus * mesh.mean_edge_length
+def grip_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY, gripped_nodes: int | None = None) -> float:
+    """K = max(30 E h, W / (n * 1 um)) (N/m), h the mean edge length, W the object's weight, n the
+    gripped nodes (default: all nodes, the weakest floor). 30 E h keeps a gripped node within 2 um
+    of its gripper under the bar's weight and within 0.04 mm while the bar is bent into a strong S
+    (Fig. 5), while Newton's matrix stays well conditioned (a node's own stiffness is about E h);
+    the weight floor holds the grips of a very soft object (E of a few Pa) just as tightly."""
+    weight = material.density * mesh.total_volume * float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
+    n = mesh.num_nodes if gripped_nodes is None else max(1, int(gripped_nodes))
+    return max(30.0 * material.youngs_modulus * mesh.mean_edge_length, weight / (n * ANCHOR_SLIP_TOLERANCE))
 
 
 def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
@@ -199,7 +203,10 @@ def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, opt
     s = (mesh.rest_positions - (pl + pr) / 2) @ axis  # rest coordinate along the bar
     left_nodes = np.flatnonzero(s <= -length / 2 + grip_length + 1e-9)
     right_nodes = np.flatnonzero(s >= length / 2 - grip_length - 1e-9)
-    K = grip_stiffness(mesh, material) if stiffness is None else float(stiffness)
+    if not length > 2 * grip_length:
+        raise ValueError(f"the bar is {length * 1e3:.1f} mm long: too short for two grips of "
+                         f"grip_length {grip_length * 1e3:.1f} mm with free length between them")
+    K = grip_stiffness(mesh, material, gravity, len(left_nodes) + len(right_nodes)) if stiffness is None else float(stiffness)
     core = control.ShapeScene(robot.model, mesh, material, np.asarray(gravity, dtype=np.float64), K, theta0,
                               options if options is not None else StaticsOptions())
     core.add_grip("left", robot.link_index(grasp["left"]), left_nodes)
@@ -277,7 +284,7 @@ def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiff
     near_x = np.abs(local[:, 0]) <= 0.01 + 1e-9
     left_nodes = np.flatnonzero(near_x & (local[:, 1] >= half - width - 1e-9))
     right_nodes = np.flatnonzero(near_x & (local[:, 1] <= -half + width + 1e-9))
-    K = grip_stiffness(mesh, mat) if stiffness is None else float(stiffness)
+    K = grip_stiffness(mesh, mat, gravity, len(left_nodes) + len(right_nodes)) if stiffness is None else float(stiffness)
     core = control.ShapeScene(robot.model, mesh, mat, np.asarray(gravity, dtype=np.float64), K, theta0,
                               statics if statics is not None else StaticsOptions())
     core.add_grip("left", robot.link_index(robot.GRASP_LINKS["left"]), left_nodes)

@@ -44,14 +44,26 @@ __all__ = [
 STANDARD_GRAVITY = (0.0, 0.0, -9.81)
 
 
-def default_anchor_stiffness(mesh: TetMesh, material: Material) -> float:
-    """K = 10 E h (N/m), h the mean edge length.
+#: The anchors' default stiffness keeps each anchored node within this distance (m) of its
+#: target under the object's whole weight, whatever the material.
+ANCHOR_SLIP_TOLERANCE = 1e-6
 
-    A node's own elastic stiffness is about E h, so K ten times larger holds a node within a
-    small fraction of a millimetre under the object's weight (the 320 mm foam bar: 0.4 um)
-    while keeping the Newton matrix well conditioned (condition grows only by about 10).
+
+def default_anchor_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY,
+                             anchored_nodes: int | None = None) -> float:
+    """K = max(10 E h, W / (n * 1 um)) (N/m): h the mean edge length, W the object's weight, n the
+    number of anchored nodes (default: all nodes, the weakest floor).
+
+    A node's own elastic stiffness is about E h, so 10 E h holds a node within a small fraction of
+    a millimetre under the object's weight (the 320 mm foam bar: 0.4 um) while keeping the Newton
+    matrix well conditioned (condition grows only by about 10). For a very soft material (E of a
+    few Pa) that is not enough: with the floor, the whole weight shared evenly by the anchored
+    nodes moves them by ANCHOR_SLIP_TOLERANCE (the most loaded node a few times more: 3.4 um on the
+    default bar at E = 1 Pa, against metres without the floor).
     """
-    return 10.0 * material.youngs_modulus * mesh.mean_edge_length
+    weight = material.density * mesh.total_volume * float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
+    n = mesh.num_nodes if anchored_nodes is None else max(1, int(anchored_nodes))
+    return max(10.0 * material.youngs_modulus * mesh.mean_edge_length, weight / (n * ANCHOR_SLIP_TOLERANCE))
 
 
 class ElasticBody:
@@ -72,20 +84,40 @@ class ElasticBody:
         options: StaticsOptions | None = None,
     ) -> None:
         self.mesh = mesh
-        self.material = material if material is not None else Material()
-        self.material.validate()
+        self._material = material if material is not None else Material()
+        self._material.validate()
+        self._built_with = self._material_values()
         g = np.asarray(gravity, dtype=np.float64)
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ValueError(f"gravity must be 3 finite numbers (m/s^2), got {gravity!r}")
         self.gravity = g
         self.problem = StaticsProblem(mesh)
-        self.elastic = NeoHookeanEnergy(mesh, self.material)
-        self.gravity_energy = GravityEnergy(mesh, self.material.density, g)
+        self.elastic = NeoHookeanEnergy(mesh, self._material)
+        self.gravity_energy = GravityEnergy(mesh, self._material.density, g)
         self.problem.add_energy(self.elastic)
         self.problem.add_energy(self.gravity_energy)
         self.anchors: list[AnchorSprings] = []
         self.solver = StaticsSolver(self.problem, options if options is not None else StaticsOptions())
         self.last_summary: StaticsSummary | None = None
+
+    @property
+    def material(self) -> Material:
+        """The material the energies were built with (fixed: build a new body for another one)."""
+        return self._material
+
+    def _material_values(self) -> tuple[float, float, float]:
+        m = self._material
+        return (m.youngs_modulus, m.poisson_ratio, m.density)
+
+    def _check_material(self) -> None:
+        # The energies copied the material when the body was made; a later edit of its fields
+        # would silently not apply, so it is refused where the body is next used.
+        now = self._material_values()
+        if now != self._built_with:
+            names = ("youngs_modulus", "poisson_ratio", "density")
+            changes = ", ".join(f"{n} {a:g} -> {b:g}" for n, a, b in zip(names, self._built_with, now) if a != b)
+            raise ValueError(f"ElasticBody: the material was changed after the body was built ({changes}); "
+                             "the energies keep the material they were built with: build a new ElasticBody")
 
     # --- set-up -------------------------------------------------------------------------------
     def nodes_where(self, predicate) -> np.ndarray:
@@ -108,7 +140,9 @@ class ElasticBody:
                 raise IndexError(f"anchor: node index {int(bad[0])} outside [0, {self.mesh.num_nodes})")
             targets = self.mesh.rest_positions[nodes]
         targets = np.ascontiguousarray(targets, dtype=np.float64)
-        k = default_anchor_stiffness(self.mesh, self.material) if stiffness is None else float(stiffness)
+        self._check_material()
+        k = (default_anchor_stiffness(self.mesh, self._material, self.gravity, nodes.size) if stiffness is None
+             else float(stiffness))
         term = AnchorSprings(self.mesh.num_nodes, nodes, targets, k)
         self.problem.add_energy(term)
         self.anchors.append(term)
@@ -120,6 +154,7 @@ class ElasticBody:
 
         Failure is reported in the returned summary's ``status`` and ``message``; positions stay
         finite (the last admissible iterate, or unchanged for a rejected start)."""
+        self._check_material()
         if start is not None:
             start = np.ascontiguousarray(start, dtype=np.float64)
         self.last_summary = self.solver.solve(start)

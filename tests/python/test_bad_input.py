@@ -220,3 +220,36 @@ def test_msh2_element_lines_say_what_is_wrong(tmp_path, element, words):
                     f"$EndNodes\n$Elements\n1\n{element}\n$EndElements\n")
     with pytest.raises(ValueError, match=f"bad.msh:13.*{words}".replace("+", r"\+")):
         pliant.load_mesh(path)
+
+
+def test_a_very_soft_object_is_still_held_by_its_grips_and_anchors():
+    from pliant import scenes
+
+    soft = pliant.Material(youngs_modulus=1.0, poisson_ratio=0.3, density=40)
+    scene = scenes.yumi_bar(material=soft)
+    report = scene.validate()
+    assert report.max_grip_distance < 1e-5 and report.ok  # 30 E h alone let the held ends sag metres
+    body = pliant.ElasticBody(pliant.default_bar(), soft)
+    ends = body.nodes_where(lambda X: np.abs(X[:, 0]) >= 0.14)
+    springs = body.anchor(ends)
+    assert body.solve().converged
+    assert np.max(np.linalg.norm(body.positions[ends] - np.asarray(springs.targets), axis=1)) < 1e-5
+    # the default material keeps the E-based stiffness: the floor only matters for soft objects
+    assert pliant.statics.default_anchor_stiffness(pliant.default_bar(), pliant.Material()) == pytest.approx(
+        10 * pliant.Material().youngs_modulus * pliant.default_bar().mean_edge_length)
+
+
+def test_editing_a_bodys_material_afterwards_is_refused_not_ignored():
+    body = pliant.ElasticBody(pliant.default_bar())
+    body.material.youngs_modulus = -5.0
+    with pytest.raises(ValueError, match="youngs_modulus 50000 -> -5.*new ElasticBody"):
+        body.solve()
+    with pytest.raises(ValueError, match="changed after"):
+        body.anchor([0, 1])
+
+
+def test_a_bar_too_short_for_two_grips_says_so():
+    from pliant import scenes
+
+    with pytest.raises(ValueError, match="30.0 mm long: too short for two grips"):
+        scenes.yumi_bar(mesh=pliant.make_box([0.03, 0.03, 0.03], [3, 3, 3]))
