@@ -253,3 +253,20 @@ def test_a_bar_too_short_for_two_grips_says_so():
 
     with pytest.raises(ValueError, match="30.0 mm long: too short for two grips"):
         scenes.yumi_bar(mesh=pliant.make_box([0.03, 0.03, 0.03], [3, 3, 3]))
+
+
+def test_ipopt_keeps_to_one_iteration_budget_and_the_time_limit():
+    from pliant import control, scenes
+    from pliant.bench_control import s_curve
+
+    scene = scenes.yumi_bar()
+    centre = scene.centerline_target()
+    centre.set_curve(s_curve(centre))
+    objective = scene.objective(centre)
+    r = control.minimize(scene, objective, scene.theta0, method="ipopt", max_iterations=5)
+    assert r.status.name == "MAX_ITERATIONS" and r.iterations == 5  # every trust-region round shares the 5
+    assert scene.robot.closest_pair(r.theta)[0] > 0
+    t0 = time.perf_counter()
+    r = control.minimize(scene, objective, scene.theta0, method="ipopt", time_limit=0.05)
+    assert r.status.name == "TIME_LIMIT"
+    assert time.perf_counter() - t0 < 5

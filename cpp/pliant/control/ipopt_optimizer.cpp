@@ -8,6 +8,7 @@
 #include <IpTNLP.hpp>
 
 #include <cmath>
+#include <limits>
 
 namespace pliant {
 namespace {
@@ -18,14 +19,22 @@ constexpr int kMaxRounds = 20;
 using Ipopt::Number;
 using IpIndex = Ipopt::Index;
 
+// The lowest-cost iterate seen that keeps every sphere pair apart. Ipopt's iterates satisfy the
+// bounds but not the constraints until it converges, so a run stopped early (iterations, time)
+// returns this one, never a pose with the robot in collision.
+struct FeasibleBest {
+  VecX theta, x;
+  double cost = std::numeric_limits<double>::infinity();
+};
+
 class ThetaTnlp final : public Ipopt::TNLP {
  public:
   ThetaTnlp(ReducedProblem& problem, const Objective& cost, const CollisionBarrier* collisions,
             std::vector<int> pairs, const VecX& start, const VecX& lower, const VecX& upper,
-            const OptimizerOptions& options, OptimizationResult& result, const Timer& clock)
+            const OptimizerOptions& options, OptimizationResult& result, const Timer& clock, FeasibleBest& best)
       : problem_(problem), cost_(cost), collisions_(collisions), pairs_(std::move(pairs)), start_(start),
         lower_(lower), upper_(upper), iteration_offset_(result.iterations),
-        options_(options), result_(result), clock_(clock), base_theta_(problem.scene().theta()),
+        options_(options), result_(result), clock_(clock), best_(best), base_theta_(problem.scene().theta()),
         base_x_(problem.scene().positions()) {}
 
   bool get_nlp_info(IpIndex& n, IpIndex& m, IpIndex& nnz_jac_g, IpIndex& nnz_h_lag, IndexStyleEnum& style) override {
@@ -133,6 +142,11 @@ class ThetaTnlp final : public Ipopt::TNLP {
     // trial points start from the last iterate's equilibrium, keeping every solve on its branch
     base_theta_ = problem_.scene().theta();
     base_x_ = problem_.scene().positions();
+    if (obj < best_.cost && (collisions_ == nullptr || collisions_->distances(base_theta_).minCoeff() >= 0.0)) {
+      best_.cost = obj;
+      best_.theta = base_theta_;
+      best_.x = base_x_;
+    }
     if (options_.error_tolerance > 0 && problem_.mean_error() <= options_.error_tolerance) {
       reached_error_ = true;
       return false;
@@ -168,6 +182,7 @@ class ThetaTnlp final : public Ipopt::TNLP {
   const OptimizerOptions& options_;
   OptimizationResult& result_;
   const Timer& clock_;
+  FeasibleBest& best_;
   VecX base_theta_, base_x_;
   Ipopt::SolverReturn status_ = Ipopt::INTERNAL_ERROR;
   VecX final_theta_;
@@ -217,15 +232,21 @@ OptimizationResult minimize_with_ipopt(ReducedProblem& problem, ConstRef<VecX> t
     // kTrustRadius around the current centre (intersected with the joint limits) keeps each
     // solve near the equilibrium branch it started on. When a solution ends on the region's
     // edge, the region moves there and Ipopt runs again.
+    FeasibleBest best;
     for (int round = 0; round < kMaxRounds; ++round) {
+      // one iteration budget for all rounds together
+      if (r.iterations >= options.max_iterations) {
+        r.status = OptimizerStatus::MAX_ITERATIONS;
+        break;
+      }
       const VecX lower = (from.array() - kTrustRadius).max(problem.lower().array()).matrix();
       const VecX upper = (from.array() + kTrustRadius).min(problem.upper().array()).matrix();
       Ipopt::SmartPtr<ThetaTnlp> nlp =
-          new ThetaTnlp(cost_problem, cost, collisions, pairs, from, lower, upper, options, r, clock);
+          new ThetaTnlp(cost_problem, cost, collisions, pairs, from, lower, upper, options, r, clock, best);
       Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
       app->Options()->SetIntegerValue("print_level", 0);
       app->Options()->SetStringValue("sb", "yes");  // no banner
-      app->Options()->SetIntegerValue("max_iter", options.max_iterations);
+      app->Options()->SetIntegerValue("max_iter", options.max_iterations - r.iterations);
       app->Options()->SetNumericValue("tol", std::max(options.gradient_tolerance, 1e-12));
       if (std::isfinite(options.time_limit))
         app->Options()->SetNumericValue("max_cpu_time", std::max(1e-3, options.time_limit - clock.seconds()));
@@ -267,6 +288,17 @@ OptimizationResult minimize_with_ipopt(ReducedProblem& problem, ConstRef<VecX> t
       if ((!on_edge && !violated) || r.status == OptimizerStatus::FAILED || clock.seconds() > options.time_limit) break;
       add_near(at);
       from = at;
+    }
+    if (collisions && collisions->distances(problem.scene().theta()).minCoeff() < 0.0) {
+      if (best.theta.size() > 0) {
+        problem.scene().set_state(best.theta, best.x);
+        r.message += std::string(r.message.empty() ? "" : "; ") +
+                     "the last iterate had links in collision: returned the best collision-free iterate";
+      } else {
+        r.status = OptimizerStatus::FAILED;
+        r.message += std::string(r.message.empty() ? "" : "; ") + "no collision-free iterate found";
+      }
+      if (r.status == OptimizerStatus::CONVERGED) r.status = OptimizerStatus::MAX_ITERATIONS;
     }
   }
   fill_result(problem, solves0, clock.seconds(), r);
