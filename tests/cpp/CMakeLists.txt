@@ -25,6 +25,9 @@ add_executable(pliant_tests
   kinematics/test_collision_model.cpp
   control/test_control_terms.cpp
   control/test_joint_path.cpp
+  control/test_objective_derivatives.cpp
+  control/test_scene_sensitivity.cpp
+  control/test_optimizers.cpp
   control/test_interactive_controller.cpp)
 target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)

@@ -41,45 +41,117 @@ def test_default_scene_holds_the_bar(scene):
     assert len(scene.core.grip_node_sets()) == 2 and all(len(g) == 32 for g in scene.core.grip_node_sets())
 
 
-def test_objective_terms_match_finite_differences(scene, bent_theta):
+def central_gradient(f, v, h, components):
+    """Central differences of the scalar f at v for the given components."""
+    out = np.zeros(len(components))
+    for n, i in enumerate(components):
+        e = np.zeros(v.size)
+        e[i] = h
+        out[n] = (f(v + e) - f(v - e)) / (2 * h)
+    return out
+
+
+def central_jacobian(g, v, h):
+    """Central differences of the vector function g at v: column i is dg/dv_i."""
+    cols = []
+    for i in range(v.size):
+        e = np.zeros(v.size)
+        e[i] = h
+        cols.append((np.asarray(g(v + e)) - np.asarray(g(v - e))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+@pytest.fixture(scope="module")
+def near_limits(scene, bent_theta):
+    """bent_theta with four joints within the default barrier's 0.1 rad of a limit: two near
+    the lower, two near the upper, on the barrier's cubic start and on its quadratic part."""
+    lo, hi = scene.robot.lower_limits, scene.robot.upper_limits
+    theta = bent_theta.copy()
+    theta[1], theta[4] = lo[1] + 0.07, lo[4] + 0.02
+    theta[8], theta[11] = hi[8] - 0.03, hi[11] - 0.08
+    return theta
+
+
+def expect_term_derivatives_match(term, x, theta, rng, h=1e-6):
+    """Value, theta-gradient (all components) and x-gradient (every component where it is
+    non-zero plus a random sample of the rest) against central differences, the term asserted
+    active first."""
+    assert term.value(x, theta) != 0, f"{term.name} is not active here"
+    gx, gt = term.gradients(x, theta)
+    assert np.any(gt != 0) or np.any(gx != 0), f"{term.name}: zero gradient"
+    fd = central_gradient(lambda q: term.value(x, q), theta, h, range(theta.size))
+    np.testing.assert_allclose(gt, fd, rtol=1e-5, atol=1e-7 * max(1.0, np.abs(fd).max()), err_msg=term.name)
+    if term.depends_on_x:
+        active = np.flatnonzero(gx)
+        assert active.size > 0, f"{term.name}: zero x-gradient"
+        comps = np.r_[rng.choice(active, min(40, active.size), replace=False), rng.choice(x.size, 20, replace=False)]
+        fd = central_gradient(lambda y: term.value(y, theta), x, h, comps)
+        np.testing.assert_allclose(gx[comps], fd, rtol=1e-5, atol=1e-7 * max(1.0, np.abs(fd).max()), err_msg=term.name)
+    if term.num_residuals:
+        r = term.residuals(x, theta)
+        assert 0.5 * r @ r == pytest.approx(term.value(x, theta), rel=1e-12)
+        S = rng.normal(size=(x.size, theta.size))  # any dx/dtheta: J = dr/dx S + dr/dtheta
+        J = term.residual_jacobian(x, theta, S)
+        assert np.any(J != 0)
+        fd = central_jacobian(lambda q: term.residuals(x + S @ (q - theta), q), theta, h)
+        np.testing.assert_allclose(J, fd, atol=1e-6 * max(1.0, np.abs(fd).max()), err_msg=term.name)
+
+
+def test_objective_terms_match_finite_differences(scene, bent_theta, near_limits):
     rng = np.random.default_rng(5)
     scene.solve(bent_theta)
     x = scene.positions.reshape(-1)
     theta = scene.theta.copy()
     centre = scene.centerline_target()
     centre.set_curve(np.array([[0.45, 0.2, 0.3], [0.45, 0.0, 0.4], [0.45, -0.2, 0.3]]))
-    terms = [scene.node_targets([3, 100, 300], x.reshape(-1, 3)[[3, 100, 300]] + 0.01, weight=2.0), centre,
-             scene.joint_limit_barrier(control.Barrier(10.0, 1.0, 0.3)),  # wide activation: active here
-             scene.collision_barrier(control.Barrier(10.0, 0.05, 0.02)), control.Smoothness(scene.theta0, 3.0)]
-    h = 1e-6
-    for term in terms:
-        gx, gt = term.gradients(x, theta)
-        for k in rng.choice(14, 4, replace=False):
-            e = np.zeros(14)
-            e[k] = h
-            fd = (term.value(x, theta + e) - term.value(x, theta - e)) / (2 * h)
-            assert gt[k] == pytest.approx(fd, rel=1e-5, abs=1e-8), (term.name, k)
-        for i in rng.choice(x.size, 6, replace=False):
-            e = np.zeros(x.size)
-            e[i] = h
-            fd = (term.value(x + e, theta) - term.value(x - e, theta)) / (2 * h)
-            assert gx[i] == pytest.approx(fd, rel=1e-5, abs=1e-8), (term.name, i)
-        if term.num_residuals:
-            r = term.residuals(x, theta)
-            assert 0.5 * r @ r == pytest.approx(term.value(x, theta), rel=1e-12)
-            S = rng.normal(size=(x.size, 14))  # any dx/dtheta: J = dr/dx S
-            J = term.residual_jacobian(x, theta, S)
-            for k in range(2):
-                fd = (term.residuals(x + h * S[:, k], theta) - term.residuals(x - h * S[:, k], theta)) / (2 * h)
-                np.testing.assert_allclose(J[:, k], fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
-    # the joint-limit barrier's Hessian is exact
-    jl = terms[2]
-    H = jl.theta_hessian(theta)
-    for k in range(14):
-        e = np.zeros(14)
-        e[k] = h
-        fd = (jl.gradients(x, theta + e)[1] - jl.gradients(x, theta - e)[1]) / (2 * h)
-        np.testing.assert_allclose(H[:, k], fd, atol=1e-4)
+    nodes = [3, 100, 300]
+    for term in (scene.node_targets(nodes, x.reshape(-1, 3)[nodes] + 0.01, weight=2.0), centre,
+                 control.Smoothness(scene.theta0, 3.0)):
+        expect_term_derivatives_match(term, x, theta, rng)
+    limits = scene.joint_limit_barrier()  # the default barrier, active at the four joints near a limit
+    gt = limits.gradients(x, near_limits)[1]
+    assert set(np.flatnonzero(gt)) == {1, 4, 8, 11}
+    assert gt[1] < 0 and gt[4] < 0 and gt[8] > 0 and gt[11] > 0  # each pushes away from its limit
+    expect_term_derivatives_match(limits, x, near_limits, rng)
+    # theta-linear constraints: its Hessian is exact
+    H = limits.theta_hessian(near_limits)
+    assert np.all(np.diag(H)[[1, 4, 8, 11]] > 0)
+    fd = central_jacobian(lambda q: limits.gradients(x, q)[1], near_limits, 1e-6)
+    np.testing.assert_allclose(H, fd, atol=1e-6 * np.abs(fd).max())
+
+
+def test_collision_barrier_gradient_and_gauss_newton_hessian(scene, bent_theta):
+    """Active for most joints (a wide activation); the theta-Hessian is Gauss-Newton,
+    sum_p b''(d_p) grad d_p grad d_p^T, and with the left-out sum_p b'(d_p) hess d_p it is the
+    Hessian: both witnessed by differences of the robot's distances alone."""
+    rng = np.random.default_rng(6)
+    barrier = control.Barrier(10.0, 0.15, 0.05)
+    term = scene.collision_barrier(barrier)
+    x = np.zeros(3 * scene.mesh.num_nodes)  # the term does not look at x
+    theta = bent_theta
+    d = scene.robot.collision_distances(theta)
+    active = np.flatnonzero(d < barrier.activation)
+    assert active.size >= 3
+    expect_term_derivatives_match(term, x, theta, rng)
+    gt = term.gradients(x, theta)[1]
+    # all 14 components are compared, and most are far from zero (the rest are joints whose
+    # motion moves no active pair's distance to first order here)
+    assert np.count_nonzero(np.abs(gt) > 1e-6 * np.abs(gt).max()) >= 10, gt
+
+    def distances(q):
+        return scene.robot.collision_distances(q)[active]
+
+    grad_d = central_jacobian(distances, theta, 1e-6)  # (pairs, 14)
+    hess_d = central_jacobian(lambda q: central_jacobian(distances, q, 1e-5), theta, 1e-4)  # (pairs, 14, 14)
+    b1 = np.array([barrier.derivative(v) for v in d[active]])
+    b2 = np.array([barrier.second_derivative(v) for v in d[active]])
+    H = term.theta_hessian(theta)
+    assert np.abs(H).max() > 0
+    gauss_newton = np.einsum("p,pi,pj->ij", b2, grad_d, grad_d)
+    np.testing.assert_allclose(H, gauss_newton, atol=1e-6 * np.abs(gauss_newton).max())
+    full = central_jacobian(lambda q: term.gradients(x, q)[1], theta, 1e-6)
+    np.testing.assert_allclose(H + np.einsum("p,pij->ij", b1, hess_d), full, atol=1e-4 * np.abs(full).max())
+    assert np.linalg.eigvalsh(H).min() >= -1e-9 * np.abs(H).max()
 
 
 def test_barrier_is_c2():

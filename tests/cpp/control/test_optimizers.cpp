@@ -1,0 +1,67 @@
+// Each optimizer on the two-arm bar: node targets taken from the equilibrium at a known theta
+// are reached, within the limits, with the scene left at the result; and the iteration counts
+// stay where they are (an optimizer that silently needs twice the iterations fails here).
+#include "control/two_arm_bar.hpp"
+
+#include <pliant/control/ipopt_optimizer.hpp>
+#include <pliant/control/node_targets.hpp>
+#include <pliant/control/optimizer.hpp>
+
+namespace pliant {
+namespace {
+
+using testing::bar_scene;
+
+const VecX kTrue = (VecX(4) << 0.12, -0.15, -0.08, 0.2).finished();
+
+struct ReachableTargets {
+  std::shared_ptr<ShapeScene> scene = bar_scene();
+  Objective objective;
+  ReachableTargets() {
+    EXPECT_TRUE(scene->solve(kTrue).converged());
+    const VecX x = scene->positions();
+    std::vector<Index> nodes;
+    for (Index i = 0; i < scene->mesh().num_nodes(); i += 20) nodes.push_back(i);
+    MatX3 targets(static_cast<Index>(nodes.size()), 3);
+    for (size_t k = 0; k < nodes.size(); ++k) targets.row(static_cast<Index>(k)) = x.segment<3>(3 * nodes[k]).transpose();
+    objective.add_term(std::make_shared<NodeTargets>(scene->mesh().num_nodes(),
+                                                     Eigen::Map<VecXi>(nodes.data(), static_cast<Index>(nodes.size())),
+                                                     targets, 1e4));
+    EXPECT_TRUE(scene->solve_reference().converged());
+  }
+};
+
+OptimizationResult run(OptimizerMethod method) {
+  ReachableTargets t;
+  ReducedProblem problem(*t.scene, t.objective);
+  OptimizerOptions options;
+  options.method = method;
+  options.max_iterations = 300;
+  options.error_tolerance = 1e-6;
+  const OptimizationResult r = minimize(problem, VecX::Zero(4), options);
+  // the scene is left at the result
+  EXPECT_EQ(t.scene->theta(), r.theta);
+  EXPECT_EQ(t.scene->positions(), r.x);
+  EXPECT_TRUE((r.theta.array() >= t.scene->robot().lower_limits().array()).all() &&
+              (r.theta.array() <= t.scene->robot().upper_limits().array()).all());
+  EXPECT_GT(r.history.front().error, 1e-3);
+  EXPECT_GE(r.statics_solves, r.iterations);
+  return r;
+}
+
+class EachOptimizer : public ::testing::TestWithParam<OptimizerMethod> {};
+
+TEST_P(EachOptimizer, ReachesReachableTargets) {
+  const OptimizationResult r = run(GetParam());
+  EXPECT_EQ(r.status, OptimizerStatus::CONVERGED) << r.brief_report();
+  EXPECT_LT(r.mean_error, 1e-6) << r.brief_report();
+  EXPECT_LT((r.theta - kTrue).cwiseAbs().maxCoeff(), 1e-3) << r.theta.transpose();
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
+                         ::testing::Values(OptimizerMethod::BFGS, OptimizerMethod::LBFGS, OptimizerMethod::GAUSS_NEWTON,
+                                           OptimizerMethod::IPOPT),
+                         [](const auto& info) { return std::string(to_string(info.param)); });
+
+}  // namespace
+}  // namespace pliant

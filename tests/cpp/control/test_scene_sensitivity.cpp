@@ -1,0 +1,171 @@
+// The scene's sensitivity dx/dtheta and adjoint, and the reduced problem O(x(theta), theta) with
+// its gradient and residual Jacobian, against central differences of re-solved statics.
+#include "common/derivative_checks.hpp"
+#include "control/two_arm_bar.hpp"
+
+#include <pliant/control/joint_limit_barrier.hpp>
+#include <pliant/control/node_targets.hpp>
+#include <pliant/control/reduced_problem.hpp>
+#include <pliant/control/smoothness.hpp>
+#include <pliant/control/stability_barrier.hpp>
+
+#include <random>
+
+namespace pliant {
+namespace {
+
+using testing::bar_scene;
+using testing::fd_gradient;
+using testing::fd_jacobian;
+using testing::relative_error;
+
+const VecX kBent = (VecX(4) << 0.1, 0.2, 0.05, -0.2).finished();
+
+TEST(ShapeScene, SensitivityMatchesCentralDifferencesOfStatics) {
+  auto scene = bar_scene();
+  ASSERT_TRUE(scene->solve(kBent).converged());
+  const VecX x = scene->positions();
+  const MatX S = scene->sensitivity();
+  ASSERT_EQ(S.rows(), x.size());
+  ASSERT_EQ(S.cols(), 4);
+  const MatX F = scene->finite_difference_sensitivity(1e-6);
+  for (int k = 0; k < 4; ++k) {
+    ASSERT_GT(F.col(k).norm(), 1e-3) << k;  // every joint moves the bar
+    EXPECT_LT(relative_error(S.col(k), F.col(k)), 1e-5) << k;
+  }
+  // the reference restores the state exactly
+  EXPECT_EQ(scene->theta(), kBent);
+  EXPECT_EQ(scene->positions(), x);
+}
+
+TEST(ShapeScene, AdjointIsTheTransposedSensitivity) {
+  auto scene = bar_scene();
+  ASSERT_TRUE(scene->solve(kBent).converged());
+  const MatX S = scene->sensitivity();
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n;
+  VecX g(S.rows());
+  for (auto& v : g) v = n(rng);
+  const VecX a = scene->adjoint(g);
+  ASSERT_GT(a.norm(), 0.0);
+  EXPECT_LT(relative_error(a, S.transpose() * g), 1e-10);
+}
+
+TEST(ShapeScene, AFailedSolveKeepsTheLastConvergedState) {
+  auto scene = bar_scene();
+  ASSERT_TRUE(scene->solve(kBent).converged());
+  const VecX x = scene->positions();
+  const long solves = scene->statics_solves();
+  scene->set_interrupt([] { return true; });
+  const StaticsSummary failed = scene->solve(VecX::Constant(4, 0.3));
+  EXPECT_FALSE(failed.converged());
+  EXPECT_EQ(scene->theta(), kBent);
+  EXPECT_EQ(scene->positions(), x);
+  EXPECT_GT(scene->statics_solves(), solves);
+  scene->set_interrupt({});
+  EXPECT_THROW(scene->solve(VecX::Constant(3, 0.0)), std::invalid_argument);
+  EXPECT_THROW(scene->solve(VecX::Constant(4, std::nan(""))), std::invalid_argument);
+  EXPECT_EQ(scene->positions(), x);
+}
+
+// node targets, a centre-line-like pull on three more nodes, an active joint-limit barrier and
+// smoothness: x-dependent and theta-only terms together
+struct TargetsObjective {
+  Objective objective;
+  explicit TargetsObjective(const ShapeScene& scene) {
+    const VecXi nodes = (VecXi(3) << testing::middle_node(scene), 7, 100).finished();
+    MatX3 targets(3, 3);
+    for (int k = 0; k < 3; ++k)
+      targets.row(k) = scene.mesh().rest_positions().row(nodes[k]) + Eigen::RowVector3d(0.005, -0.01, 0.03);
+    objective.add_term(std::make_shared<NodeTargets>(scene.mesh().num_nodes(), nodes, targets, 50.0));
+    objective.add_term(std::make_shared<JointLimitBarrier>(VecX::Constant(4, -0.15), VecX::Constant(4, 0.15),
+                                                           Barrier{10.0, 0.1, 0.03}));
+    objective.add_term(std::make_shared<Smoothness>(VecX::Zero(4), 0.01));
+  }
+};
+
+TEST(ReducedProblem, GradientMatchesCentralDifferencesOfTheReducedValue) {
+  auto scene = bar_scene();
+  const TargetsObjective o(*scene);
+  ReducedProblem problem(*scene, o.objective);
+  double f = 0.0;
+  VecX g;
+  ASSERT_TRUE(problem.evaluate(kBent, &f, &g));
+  ASSERT_GT(f, 0.0);
+  // the joint-limit barrier is engaged here (joints 1 and 3 are past 0.05 rad from +-0.15)
+  ASSERT_GT(o.objective.terms()[1]->value(scene->positions(), kBent), 0.0);
+  auto reduced = [&](const VecX& q) {
+    double v = 0.0;
+    EXPECT_TRUE(problem.evaluate(q, &v, nullptr));
+    return v;
+  };
+  const VecX fd = fd_gradient(reduced, kBent, 1e-6);
+  ASSERT_GT(g.cwiseAbs().minCoeff(), 1e-4 * g.norm()) << g.transpose();
+  EXPECT_LT(relative_error(g, fd), 1e-5) << g.transpose() << "\n" << fd.transpose();
+}
+
+TEST(ReducedProblem, ResidualJacobianMatchesCentralDifferences) {
+  auto scene = bar_scene();
+  const TargetsObjective o(*scene);
+  ReducedProblem problem(*scene, o.objective);
+  ASSERT_TRUE(problem.evaluate(kBent, nullptr, nullptr));
+  const MatX J = problem.residual_jacobian();
+  ASSERT_EQ(J.rows(), 9);
+  auto residuals = [&](const VecX& q) {
+    EXPECT_TRUE(problem.evaluate(q, nullptr, nullptr));
+    return problem.residuals();
+  };
+  const MatX fd = fd_jacobian(residuals, kBent, 1e-6);
+  ASSERT_GT(J.norm(), 0.0);
+  EXPECT_LT(relative_error(J, fd), 1e-5) << J << "\n\n" << fd;
+  // Gauss-Newton's model gradient J^T r equals the x-dependent part of the adjoint gradient
+  ASSERT_TRUE(problem.evaluate(kBent, nullptr, nullptr));
+  Objective targets_only;
+  targets_only.add_term(o.objective.terms()[0]);
+  ReducedProblem node_problem(*scene, targets_only);
+  EXPECT_LT(relative_error(J.transpose() * problem.residuals(), node_problem.gradient()), 1e-10);
+}
+
+TEST(ReducedProblem, BoundsStayWithinTheJointLimits) {
+  auto scene = bar_scene();
+  Objective empty;
+  ReducedProblem problem(*scene, empty);
+  problem.set_bounds(VecX::Constant(4, -5.0), VecX::Constant(4, 0.1));
+  EXPECT_EQ(problem.lower(), problem.joint_lower());
+  EXPECT_EQ(problem.upper(), VecX::Constant(4, 0.1));
+  EXPECT_EQ(problem.clamp(VecX::Constant(4, 2.0)), VecX::Constant(4, 0.1));
+  problem.reset_bounds();
+  EXPECT_EQ(problem.upper(), problem.joint_upper());
+  EXPECT_THROW(problem.set_bounds(VecX::Zero(3), VecX::Zero(4)), std::invalid_argument);
+}
+
+TEST(StabilityBarrier, ReducedGradientMatchesCentralDifferences) {
+  auto scene = bar_scene();
+  ASSERT_TRUE(scene->solve(kBent).converged());
+  const double margin = scene->stability_margin();
+  ASSERT_GT(margin, 0.0);
+  auto term = std::make_shared<StabilityBarrier>(scene, 2.0 * margin, 1e-6);  // engaged here
+  ASSERT_TRUE(term->active(scene->positions()));
+  Objective objective;
+  objective.add_term(term);
+  ReducedProblem problem(*scene, objective);
+  double f = 0.0;
+  VecX g;
+  ASSERT_TRUE(problem.evaluate(kBent, &f, &g));
+  ASSERT_GT(f, 0.0);
+  const VecX x0 = scene->positions();
+  // each difference from the same state: the softest mode is that of the solved state
+  auto reduced = [&](const VecX& q) {
+    scene->set_state(kBent, x0);
+    double v = 0.0;
+    EXPECT_TRUE(problem.evaluate(q, &v, nullptr));
+    return v;
+  };
+  const VecX fd = fd_gradient(reduced, kBent, 1e-5);
+  ASSERT_GT(g.norm(), 0.0);
+  EXPECT_LT(relative_error(g, fd), 1e-4) << g.transpose() << "\n" << fd.transpose();
+  EXPECT_THROW(StabilityBarrier(scene, -1.0, 1.0), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace pliant
