@@ -1,7 +1,7 @@
 #pragma once
 /// @file
-/// Centre-line target for bars and ropes: centre points c_k(x) = sum_j W_kj x_j at stations
-/// along the rest axis, pulled toward a user curve resampled by arc length:
+/// Centre-line target for bars and ropes: centre points c_k(x) = sum_j W_kj x_j of cross-sections
+/// at stations along the rest axis, pulled toward a user curve resampled by arc length:
 /// O = w/2 sum_k |c_k(x) - gamma_k|^2.
 
 #include <pliant/control/objective.hpp>
@@ -13,11 +13,13 @@ namespace pliant {
 
 class CenterlineTarget final : public ObjectiveTerm {
  public:
-  /// Stations at num_stations equally spaced positions s_k along `axis` (a unit vector through
-  /// the origin) between the mesh's extreme rest projections. Each centre is the average of the
-  /// nodes near its station, weighted by a hat function of width one station spacing (for a
-  /// mesh made of node layers whose spacing equals the station spacing, exactly the layer's
-  /// nodes, equally weighted). @throws std::invalid_argument for < 2 stations or a zero axis.
+  /// Stations at num_stations equally spaced positions s_k along `axis` (a direction through
+  /// the origin) between the mesh's extreme rest projections; the end stations cut just inside
+  /// the ends. Each centre is the area centroid of the rest mesh's cross-section by the plane
+  /// X . axis = s_k, its corners interpolated along the tet edges they lie on: a fixed linear
+  /// combination of node positions, so it works for any tet mesh of a bar (layered or not) and
+  /// follows the material through the deformation. @throws std::invalid_argument for < 2
+  /// stations, a zero axis, or a station plane that cuts no cross-section (a pointed end).
   CenterlineTarget(const TetMesh& mesh, const Vec3& axis, int num_stations, double weight = 1.0);
 
   std::string name() const override { return "centerline_target"; }
@@ -40,8 +42,10 @@ class CenterlineTarget final : public ObjectiveTerm {
   bool has_curve() const { return has_curve_; }
 
   int num_stations() const { return static_cast<int>(weights_.size()); }
-  /// Station rest spacing (m).
+  /// Station spacing along the axis (m).
   double spacing() const { return spacing_; }
+  /// Arc length of each rest centre along the rest centre-line polyline, from station 0 (m).
+  const VecX& rest_arc_lengths() const { return rest_arc_lengths_; }
   /// Centre points c_k(x) (num_stations x 3).
   MatX3 centers(const VecX& x) const;
   /// Rest centre points.
@@ -52,6 +56,7 @@ class CenterlineTarget final : public ObjectiveTerm {
   Vec3 center(const VecX& x, int k) const;
   std::vector<std::vector<std::pair<Index, double>>> weights_;  // per station: (node, weight)
   MatX3 rest_centers_;
+  VecX rest_arc_lengths_;
   MatX3 targets_;
   double spacing_ = 0.0;
   bool has_curve_ = false;

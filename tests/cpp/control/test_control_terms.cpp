@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 
 namespace pliant {
@@ -72,8 +74,9 @@ TEST(CenterlineTarget, LayersAndArcLengthResampling) {
   const TetMesh bar = make_box(Vec3(0.3, 0.03, 0.03), {10, 2, 2});
   CenterlineTarget c(bar, Vec3::UnitX(), 11);
   EXPECT_NEAR(c.spacing(), 0.03, 1e-15);
-  // stations sit on the node layers: rest centres on the axis
+  // stations sit on the node layers: rest centres on the axis, at the layers
   EXPECT_LT(c.rest_centers().rightCols<2>().cwiseAbs().maxCoeff(), 1e-15);
+  for (int k = 0; k < 11; ++k) EXPECT_NEAR(c.rest_arc_lengths()[k], 0.03 * k, 1e-14);
   // a straight curve twice the bar's length, centred: samples at the station spacing about its middle
   MatX3 line(2, 3);
   line << -0.3, 0.0, 0.1, 0.3, 0.0, 0.1;
@@ -85,6 +88,87 @@ TEST(CenterlineTarget, LayersAndArcLengthResampling) {
   const VecX x = flatten(bar.rest_positions());
   EXPECT_NEAR(c.value(x, VecX()), 0.5 * 11 * 0.01, 1e-12);
   EXPECT_THROW(c.set_curve(MatX3::Zero(1, 3)), std::invalid_argument);
+}
+
+// A bar's mesh with its interior nodes shifted along the bar by up to +-0.5 mm: no node layers
+// lie at the stations any more. The cross-section of a straight bar is the same whatever its
+// mesh, so the rest centres stay on the bar's axis.
+TetMesh jittered_bar(unsigned seed) {
+  const TetMesh bar = make_box(Vec3(0.3, 0.03, 0.03), {10, 2, 2});
+  MatX3 X = bar.rest_positions();
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-5e-4, 5e-4);
+  for (Index i = 0; i < X.rows(); ++i)
+    if (std::abs(X(i, 0)) < 0.15 - 1e-9) X(i, 0) += u(rng);
+  return TetMesh(X, bar.tets());
+}
+
+TEST(CenterlineTarget, AnyStationCountOnAJitteredBarHasItsRestCentresOnTheAxis) {
+  const TetMesh bar = jittered_bar(3);
+  const VecX x = flatten(bar.rest_positions());
+  MatX3 axis(2, 3);
+  axis << -0.15, 0.0, 0.0, 0.15, 0.0, 0.0;
+  for (int stations : {2, 5, 11, 13, 28}) {
+    SCOPED_TRACE(stations);
+    CenterlineTarget c(bar, Vec3::UnitX(), stations);
+    EXPECT_LT(c.rest_centers().rightCols<2>().cwiseAbs().maxCoeff(), 1e-12);
+    for (int k = 0; k < stations; ++k) {
+      EXPECT_NEAR(c.rest_centers()(k, 0), -0.15 + k * 0.3 / (stations - 1), 1e-12);
+      EXPECT_NEAR(c.rest_arc_lengths()[k], k * 0.3 / (stations - 1), 1e-12);
+    }
+    // the rest shape against its own centre-line: the paper's error figure is 0 (< 0.1 mm asked)
+    c.set_curve(axis);
+    std::vector<double> distances;
+    c.target_distances(x, distances);
+    EXPECT_LT(*std::max_element(distances.begin(), distances.end()), 1e-12);
+  }
+}
+
+TEST(CenterlineTarget, CentresAreMaterialPointsCarriedByAffineMotion) {
+  const TetMesh bar = jittered_bar(4);
+  CenterlineTarget c(bar, Vec3(1.0, 0.0, 0.0), 13);
+  // x = A X + b: each centre is a fixed combination of nodes with weights summing to 1
+  Mat3 A;
+  A << 0.9, 0.1, 0.0, -0.2, 1.1, 0.05, 0.0, 0.3, 0.8;
+  const Vec3 b(0.01, -0.02, 0.4);
+  const MatX3 moved = (bar.rest_positions() * A.transpose()).rowwise() + b.transpose();
+  const MatX3 expected = (c.rest_centers() * A.transpose()).rowwise() + b.transpose();
+  EXPECT_LT((c.centers(flatten(moved)) - expected).cwiseAbs().maxCoeff(), 1e-14);
+}
+
+TEST(CenterlineTarget, ACrossSectionIsTheAreaCentroidNotTheNodeAverage) {
+  // a bar whose cross-section is an L (a 3 x 3 grid of cells with the top-right 2 x 2 removed):
+  // area centroid and node average differ, so only a section average gets the centre right
+  const TetMesh box = make_box(Vec3(0.3, 0.03, 0.03), {6, 3, 3}, Vec3(0.0, 0.015, 0.015));
+  std::vector<Eigen::Matrix<Index, 1, 4>> kept;
+  for (Index e = 0; e < box.num_tets(); ++e) {
+    Vec3 centroid = Vec3::Zero();
+    for (int c = 0; c < 4; ++c) centroid += 0.25 * box.rest_positions().row(box.tets()(e, c)).transpose();
+    if (!(centroid.y() > 0.01 && centroid.z() > 0.01)) kept.push_back(box.tets().row(e));
+  }
+  // renumber the nodes the kept tets use
+  std::vector<Index> index(static_cast<size_t>(box.num_nodes()), -1);
+  std::vector<Index> used;
+  MatX4i tets(static_cast<Index>(kept.size()), 4);
+  for (size_t e = 0; e < kept.size(); ++e)
+    for (int c = 0; c < 4; ++c) {
+      Index& i = index[static_cast<size_t>(kept[e][c])];
+      if (i < 0) {
+        i = static_cast<Index>(used.size());
+        used.push_back(kept[e][c]);
+      }
+      tets(static_cast<Index>(e), c) = i;
+    }
+  MatX3 X(static_cast<Index>(used.size()), 3);
+  for (size_t i = 0; i < used.size(); ++i) X.row(static_cast<Index>(i)) = box.rest_positions().row(used[i]);
+  const TetMesh ell(X, tets);
+  CenterlineTarget c(ell, Vec3::UnitX(), 7);
+  // five 1 cm squares: centroids (0.5, 0.5), (1.5, 0.5), (2.5, 0.5), (0.5, 1.5), (0.5, 2.5) cm
+  const double expected = 0.01 * (0.5 + 1.5 + 2.5 + 0.5 + 0.5) / 5.0;
+  for (int k = 0; k < 7; ++k) {
+    EXPECT_NEAR(c.rest_centers()(k, 1), expected, 1e-12) << k;
+    EXPECT_NEAR(c.rest_centers()(k, 2), expected, 1e-12) << k;
+  }
 }
 
 TEST(NodeTargets, GradientAndResiduals) {
