@@ -10,6 +10,7 @@ APT_PACKAGES=(build-essential cmake ninja-build pkg-config python3-venv python3-
   libeigen3-dev libsuitesparse-dev liburdfdom-dev coinor-libipopt-dev libassimp-dev
   libprotobuf-dev protobuf-compiler libgtest-dev libtinyxml-dev
   libopenblas0-pthread  # a fast, thread-safe BLAS for CHOLMOD's supernodal factorization
+  libglu1-mesa libxcursor1 libxft2 libxinerama1  # what the gmsh wheel (unstructured test meshes) links
   chromium)  # the headless browser the GUI tests drive through Playwright
 
 missing=()
@@ -33,14 +34,14 @@ VPY=.venv/bin/python
 
 # Python packages: build tools (the editable build runs without isolation) and test tools
 REQS=(pip "scikit-build-core>=0.10" "nanobind>=2.0" ninja "cmake>=3.18" "numpy>=1.24" "scipy>=1.10" "pytest>=7"
-  matplotlib nbclient nbformat ipykernel pyyaml "viser>=1.1" "playwright>=1.40")
+  "pytest-timeout>=2.1" "gmsh>=4.11" matplotlib nbclient nbformat ipykernel pyyaml "viser>=1.1" "playwright>=1.40")
 stamp=.venv/.pliant-reqs
 want="$(printf '%s\n' "${REQS[@]}")"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "setup: installing Python packages into .venv"
   # (this machine's pip configuration may warn about unreachable extra indexes: not ours)
   "$VPY" -m pip install -q --upgrade "${REQS[@]}" 2>&1 | grep -v "^WARNING: Location" || true
-  "$VPY" -c "import nanobind, numpy, scipy, pytest" || { echo "setup: Python packages failed to install" >&2; exit 1; }
+  "$VPY" -c "import nanobind, numpy, scipy, pytest, pytest_timeout, gmsh" || { echo "setup: Python packages failed to install" >&2; exit 1; }
   printf '%s' "$want" > "$stamp"
 fi
 

@@ -48,6 +48,13 @@ struct PyInteractiveController : InteractiveController {
   }
 };
 
+// A copy of a term for another thread: terms keep workspaces and targets that the thread using
+// them writes.
+template <class Term>
+auto copy_of() {
+  return [](const Term& t) { return Term(t); };
+}
+
 }  // namespace
 
 void bind_control(nb::module_& m) {
@@ -197,7 +204,8 @@ void bind_control(nb::module_& m) {
            "weight"_a = 1.0)
       .def("set", &NodeTargets::set, "nodes"_a, "targets"_a)
       .def_prop_ro("nodes", &NodeTargets::nodes)
-      .def_prop_ro("targets", &NodeTargets::targets);
+      .def_prop_ro("targets", &NodeTargets::targets)
+      .def("__copy__", copy_of<NodeTargets>(), "an independent copy: its own workspace and targets");
 
   nb::class_<CenterlineTarget, ObjectiveTerm>(m, "CenterlineTarget",
                                               "w/2 sum |c_k(x) - gamma_k|^2: station centres toward a curve.")
@@ -208,9 +216,11 @@ void bind_control(nb::module_& m) {
       .def_prop_ro("has_curve", &CenterlineTarget::has_curve)
       .def_prop_ro("num_stations", &CenterlineTarget::num_stations)
       .def_prop_ro("spacing", &CenterlineTarget::spacing)
+      .def_prop_ro("rest_arc_lengths", &CenterlineTarget::rest_arc_lengths)
       .def("centers", [](const CenterlineTarget& c, ConstRef<MatX3> x) { return c.centers(flatten(x)); }, "positions"_a)
       .def_prop_ro("rest_centers", &CenterlineTarget::rest_centers)
-      .def_prop_ro("station_targets", &CenterlineTarget::station_targets);
+      .def_prop_ro("station_targets", &CenterlineTarget::station_targets)
+      .def("__copy__", copy_of<CenterlineTarget>(), "an independent copy: its own workspace and targets");
 
   nb::class_<Barrier>(m, "Barrier",
                       "One-sided C^2 barrier on g >= 0: zero for g >= activation, cubic over the first\n"
@@ -230,7 +240,8 @@ void bind_control(nb::module_& m) {
            "barrier"_a = JointLimitBarrier::default_barrier())
       .def_static("default_barrier", &JointLimitBarrier::default_barrier)
       .def("margins", &JointLimitBarrier::margins, "theta"_a)
-      .def_prop_ro("barrier", &JointLimitBarrier::barrier);
+      .def_prop_ro("barrier", &JointLimitBarrier::barrier)
+      .def("__copy__", copy_of<JointLimitBarrier>(), "an independent copy: its own workspace and targets");
 
   nb::class_<CollisionBarrier, ObjectiveTerm>(m, "CollisionBarrier", "Barriers on the sphere-pair distances.")
       .def("__init__",
@@ -239,7 +250,8 @@ void bind_control(nb::module_& m) {
            "robot"_a, "collision"_a, "barrier"_a = CollisionBarrier::default_barrier())
       .def_static("default_barrier", &CollisionBarrier::default_barrier)
       .def("distances", &CollisionBarrier::distances, "theta"_a)
-      .def_prop_ro("barrier", &CollisionBarrier::barrier);
+      .def_prop_ro("barrier", &CollisionBarrier::barrier)
+      .def("__copy__", copy_of<CollisionBarrier>(), "an independent copy: its own workspace and targets");
 
   nb::class_<StabilityBarrier, ObjectiveTerm>(
       m, "StabilityBarrier",
@@ -247,12 +259,14 @@ void bind_control(nb::module_& m) {
       .def(nb::init<std::shared_ptr<ShapeScene>, double, double>(), "scene"_a, "threshold"_a, "stiffness"_a)
       .def("margin", &StabilityBarrier::margin, "x"_a, nb::call_guard<nb::gil_scoped_release>())
       .def("active", &StabilityBarrier::active, "x"_a, nb::call_guard<nb::gil_scoped_release>())
-      .def_prop_ro("barrier", &StabilityBarrier::barrier);
+      .def_prop_ro("barrier", &StabilityBarrier::barrier)
+      .def("__copy__", copy_of<StabilityBarrier>(), "an independent copy: its own workspace and targets");
 
   nb::class_<Smoothness, ObjectiveTerm>(m, "Smoothness", "w/2 |theta - reference|^2")
       .def(nb::init<ConstRef<VecX>, double>(), "reference"_a, "weight"_a)
       .def("set_reference", &Smoothness::set_reference, "reference"_a)
-      .def_prop_ro("reference", &Smoothness::reference);
+      .def_prop_ro("reference", &Smoothness::reference)
+      .def("__copy__", copy_of<Smoothness>(), "an independent copy: its own workspace and targets");
 
   nb::class_<UserTerm, ObjectiveTerm, PyUserTerm>(
       m, "UserTerm",

@@ -7,6 +7,8 @@ joint limits and self-collision; :func:`minimize` finds the joint angles. Units:
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from ._core import control as _ctl
@@ -32,7 +34,7 @@ METHODS = ("lbfgs", "bfgs", "gauss_newton", "ipopt")
 __all__ = [
     "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier",
     "Smoothness", "StabilityBarrier", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
-    "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "PathLimits", "JointPath",
+    "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "ControllerFailed", "PathLimits", "JointPath",
     "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",
 ]
 
@@ -106,6 +108,10 @@ def path_limits(robot, velocity_scale: float = DEFAULT_VELOCITY_SCALE, ramp_time
     return PathLimits.from_robot(getattr(robot, "model", robot), velocity_scale, ramp_time)
 
 
+class ControllerFailed(RuntimeError):
+    """The controller's thread stopped on an error; the message carries the thread's error."""
+
+
 class Controller:
     """Interactive shape control: optimizer iterations run continuously in a background C++
     thread (the GIL released) while targets are added, moved or cleared from Python, from any
@@ -114,7 +120,7 @@ class Controller:
         ctl = pliant.control.Controller(scene)          # node targets + barriers
         with ctl:                                       # start() ... stop()
             ctl.set_target(node, [0.45, 0.05, 0.40])
-            if ctl.wait_settled(5.0):                   # False on timeout or a failed thread
+            if ctl.wait_settled(5.0):                   # False on timeout; raises if the thread failed
                 print(ctl.state.status_text, ctl.state.error)
             theta = ctl.state.theta                     # e.g. streamer.set_target(theta)
 
@@ -151,14 +157,19 @@ class Controller:
                  **optimizer_options) -> None:
         self.scene = scene
         self.method = method
-        extra = list(terms)
+        # the thread evaluates its terms while it runs: it gets its own copies of the C++ terms
+        # (they keep workspaces), so the caller's stay safe to use; Python terms are shared
+        extra = [t if isinstance(t, UserTerm) else copy.copy(t) for t in terms]
         if stability_threshold is not None:
             extra.append(scene.stability_barrier(stability_threshold))
         if joint_limits:
             extra.append(scene.joint_limit_barrier())
         if collisions and scene.robot.collision is not None:
             extra.append(scene.collision_barrier())
-        self.centerline = scene.centerline_target() if centerline else None
+        live_centerline = scene.centerline_target() if centerline else None
+        #: the centre-line term's geometry (centers(x), rest_centers) and the last curve set, in a
+        #: copy of the controller's own term (which its thread writes)
+        self.centerline = copy.copy(live_centerline) if centerline else None
         opts = _ctl.ControllerOptions()
         opts.optimizer = make_options(method, **optimizer_options)
         if path_limits is not None:
@@ -172,7 +183,7 @@ class Controller:
         opts.stability_period = float(stability_period)
         opts.idle_wait = float(idle_wait)
         opts.interrupt_after = float(interrupt_after)
-        self._core = _ctl.InteractiveController(scene.core, extra, self.centerline, opts)
+        self._core = _ctl.InteractiveController(scene.core, extra, live_centerline, opts)
         self._targets: dict[int, np.ndarray] = {}
 
     def start(self) -> "Controller":
@@ -180,10 +191,14 @@ class Controller:
         return self
 
     def stop(self) -> None:
+        """Stop the thread; :class:`ControllerFailed` if it had stopped on an error."""
         self._core.stop()
+        self._raise_if_failed()
+
+    def _raise_if_failed(self) -> None:
         err = self._core.last_error()
         if err:
-            raise RuntimeError(f"the controller thread stopped: {err}")
+            raise ControllerFailed(f"the controller thread stopped: {err}")
 
     def __enter__(self) -> "Controller":
         return self.start()
@@ -238,7 +253,12 @@ class Controller:
 
     def set_centerline(self, curve) -> None:
         """Set the centre-line curve ((p, 3) points, m); an empty array clears it."""
-        self._core.set_centerline(np.ascontiguousarray(curve, dtype=np.float64).reshape(-1, 3))
+        curve = np.ascontiguousarray(curve, dtype=np.float64).reshape(-1, 3)
+        self._core.set_centerline(curve)
+        if len(curve):
+            self.centerline.set_curve(curve)
+        else:
+            self.centerline.clear()
 
     def restore(self, theta, x, targets: dict | None = None, centerline=None) -> None:
         """Go back to a state seen before (undo): the node targets ({node: (3,) m}) and the
@@ -270,6 +290,11 @@ class Controller:
 
     def wait_settled(self, timeout: float) -> bool:
         """Block until the controller settled on the current targets (converged, best reachable
-        or idle, with the robot at rest there): True; False on timeout, or at once when the thread
-        is not running (not started, or failed: see :attr:`error`)."""
-        return self._core.wait_settled(float(timeout))
+        or idle, with the robot at rest there): True; False on timeout, or at once when it was
+        not started or was stopped. :class:`ControllerFailed`, with the thread's error, as soon
+        as the thread stops on an error (e.g. a Python term that raised): a dead thread never
+        looks like a slow one."""
+        if self._core.wait_settled(float(timeout)):
+            return True
+        self._raise_if_failed()
+        return False

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import pliant
+from conftest import gmsh_bar, jittered_bar
 from pliant import control
 
 
@@ -327,6 +328,28 @@ def test_frame_scene_and_centerline_s_curve():
     assert bar.validate().ok
 
 
+@pytest.mark.parametrize("make_mesh", [jittered_bar, gmsh_bar], ids=["jittered", "gmsh"])
+def test_centerline_target_on_bars_without_node_layers(make_mesh):
+    """Any station count, any tet mesh of the bar: the rest shape lies on its own centre-line
+    (the straight axis through the bar's centre, end to end), and the Fig. 5 demo runs."""
+    from pliant.bench_control import fig5_case
+
+    scene = pliant.scenes.yumi_bar(mesh=make_mesh())
+    X, a = scene.mesh.rest_positions, np.asarray(scene.axis)
+    centre = 0.5 * (X.min(axis=0) + X.max(axis=0))  # a box is symmetric about its centre
+    s = X @ a
+    axis_line = np.array([centre + (s.min() - centre @ a) * a, centre + (s.max() - centre @ a) * a])
+    for stations in (7, 20, 28, 41):
+        term = scene.centerline_target(stations)
+        term.set_curve(axis_line)
+        errors = np.asarray(term.target_distances(X.reshape(-1)))
+        assert errors.max() < 1e-4, (stations, errors.max())  # below 0.1 mm (in fact ~1e-13 m)
+        np.testing.assert_allclose(np.diff(term.rest_arc_lengths), (s.max() - s.min()) / (stations - 1), rtol=1e-9)
+    r = fig5_case(scene, "gauss_newton", max_iterations=80)[0]
+    assert r.status == control.OptimizerStatus.CONVERGED and r.mean_error_mm < 0.1 * r.history[0].error * 1e3, \
+        r.brief_report()
+
+
 def test_review_regressions(scene):
     """Failure paths found in review: each must leave the scene consistent."""
     import pliant.control as C
@@ -368,6 +391,8 @@ def test_review_regressions(scene):
     np.testing.assert_array_equal(sc.theta, theta)
 
 
+# a deadlock holds the GIL, so only the thread method (which ends the run) can report it
+@pytest.mark.timeout(60, method="thread")
 def test_dropping_a_running_controller_with_a_python_term_does_not_hang(scene):
     class Slow(control.UserTerm):
         def value(self, x, theta):

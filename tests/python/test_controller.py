@@ -38,10 +38,12 @@ def test_targets_changed_from_another_thread_while_running(scene):
         dragger = threading.Thread(target=drag)
         watcher.start()
         dragger.start()
-        dragger.join()
+        dragger.join(timeout=30.0)
+        assert not dragger.is_alive(), "the dragging thread hangs"
         assert ctl.wait_settled(10.0)
         stop.set()
-        watcher.join()
+        watcher.join(timeout=30.0)
+        assert not watcher.is_alive(), "the watching thread hangs"
         state = ctl.state
     assert state.error < 1e-4  # 0.1 mm
     np.testing.assert_allclose(state.x[node], start + [0, 0, 0.03], atol=1e-4)
@@ -164,7 +166,7 @@ def test_status_words_for_met_and_unreachable_targets(scene):
         assert st.active_constraint != control.ActiveConstraint.NONE and st.status_text.startswith("best reachable (")
 
 
-def test_wait_settled_is_false_for_a_dead_or_unstarted_controller(scene):
+def test_wait_settled_raises_for_a_dead_thread_and_is_false_when_not_running(scene):
     class Broken(control.UserTerm):
         def __init__(self):
             super().__init__("broken", True)
@@ -176,16 +178,26 @@ def test_wait_settled_is_false_for_a_dead_or_unstarted_controller(scene):
             raise RuntimeError("this term is broken")
 
     ctl = control.Controller(scene)
-    assert not ctl.wait_settled(0.2)  # not started
+    t0 = time.monotonic()
+    assert not ctl.wait_settled(5.0)  # not started: False at once, no exception
+    assert time.monotonic() - t0 < 1.0 and ctl.error is None
     bad = control.Controller(scene, terms=[Broken()])
     bad.start()
     bad.set_target(3, scene.positions[3] + [0, 0, 0.01])
     t0 = time.monotonic()
-    assert not bad.wait_settled(10.0)
-    assert time.monotonic() - t0 < 5.0  # returns when the thread dies, not at the timeout
+    with pytest.raises(control.ControllerFailed, match="this term is broken"):
+        bad.wait_settled(10.0)
+    assert time.monotonic() - t0 < 5.0  # raised when the thread died, not at the timeout
     assert bad.state.status == control.ControlStatus.FAILED and "broken" in bad.state.status_text
-    with pytest.raises(RuntimeError, match="broken"):
+    assert not bad.running and "this term is broken" in bad.error
+    with pytest.raises(control.ControllerFailed, match="broken"):
+        bad.wait_settled(1.0)  # again, later: still the thread's error, never a plain False
+    with pytest.raises(control.ControllerFailed, match="broken"):
         bad.stop()
+    # a controller that ran and was stopped without error: False, not an exception
+    with control.Controller(scene) as ok:
+        assert ok.wait_settled(10.0)
+    assert not ok.wait_settled(0.5)
 
 
 def test_bad_controller_options_are_named(scene):

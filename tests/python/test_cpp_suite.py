@@ -17,7 +17,8 @@ def build_dir() -> Path:
 
 def test_cpp_suite_passes():
     ctest = shutil.which("ctest") or str(Path(sys.executable).parent / "ctest")
-    r = subprocess.run([ctest, "--test-dir", str(build_dir()), "--output-on-failure", "-j2"],
+    r = subprocess.run([ctest, "--test-dir", str(build_dir()), "--output-on-failure", "-j2",
+                        "--timeout", "300"],
                        capture_output=True, text=True, timeout=1200)
     tail = "\n".join(r.stdout.splitlines()[-30:])
     assert r.returncode == 0, f"C++ tests failed:\n{tail}\n{r.stderr}"

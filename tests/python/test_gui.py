@@ -230,7 +230,8 @@ def test_concurrent_optimizer_switches_end_with_one_controller(session):
     for t in threads:
         t.start()
     for t in threads:
-        t.join()
+        t.join(timeout=30.0)
+        assert not t.is_alive(), "set_method hangs"
     assert wait_for(lambda: not session.switching, 30)
     assert session.error_message is None
     assert session._ctl.method == session.method and session._ctl.running

@@ -144,7 +144,8 @@ def test_solve_releases_the_gil(bar_mesh):
     for t in threads:
         t.start()
     for t in threads:
-        t.join()
+        t.join(timeout=60.0)
+        assert not t.is_alive(), "a solve hangs"
     assert all(r.converged for r in results)
     np.testing.assert_allclose(bodies[0].positions, bodies[1].positions, atol=1e-12)
 

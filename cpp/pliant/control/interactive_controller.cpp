@@ -78,13 +78,12 @@ InteractiveController::InteractiveController(std::shared_ptr<ShapeScene> scene,
   objective_.add_term(node_targets_);
   if (centerline_) objective_.add_term(centerline_);
   for (auto& t : extra_terms_) objective_.add_term(t);
+  // Nothing here reads the scene's state (theta, x): a previous controller may still be running
+  // on the scene, and start() takes the snapshot once it has stopped. theta0 is immutable.
   if (options.regularization > 0) {
-    regularization_ = std::make_shared<Smoothness>(scene_->theta(), options.regularization);
+    regularization_ = std::make_shared<Smoothness>(scene_->theta0(), options.regularization);
     objective_.add_term(regularization_);
   }
-  state_.theta = state_.goal = scene_->theta();
-  state_.velocity = VecX::Zero(state_.theta.size());
-  state_.x = scene_->positions();
   state_.error = std::numeric_limits<double>::quiet_NaN();
 }
 
@@ -96,6 +95,7 @@ void InteractiveController::start() {
   stop_requested_ = false;
   running_ = true;
   // the state readers see until the thread's first sample: the scene as it is, at rest
+  if (regularization_) regularization_->set_reference(scene_->theta());
   const double margin = scene_->solved() && options_.stability_period >= 0 ? scene_->stability_margin() : 0.0;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);

@@ -125,7 +125,11 @@ struct ControllerState {
 /// it is left at the published state.
 class InteractiveController {
  public:
-  /// @param[in] extra_terms further objective terms (barriers, user terms), shared, not copied.
+  /// @param[in] extra_terms further objective terms (barriers, user terms), shared, not copied:
+  /// while the controller runs its thread evaluates them, so nobody else may (CollisionBarrier,
+  /// for one, keeps a mutable workspace). The constructor does not read the scene's state, so a
+  /// controller can be made while another still runs on the scene; start() snapshots the scene
+  /// once that one has stopped. Before start() the published state has empty theta and x.
   /// @throws std::invalid_argument for invalid options (naming the field).
   InteractiveController(std::shared_ptr<ShapeScene> scene, std::vector<std::shared_ptr<ObjectiveTerm>> extra_terms,
                         std::shared_ptr<CenterlineTarget> centerline, const ControllerOptions& options);

@@ -150,7 +150,9 @@ class ShapingSession:
         if previous is not None:
             previous.join()
         try:
-            new = self._make_controller(method)  # before stopping the old one: a bad choice changes nothing
+            # made before stopping the old one, so a bad choice changes nothing: a controller reads
+            # no scene state until start(), which comes once the old one has stopped
+            new = self._make_controller(method)
         except Exception as err:
             self._error = f"switching to {method} failed: {err}"
             return

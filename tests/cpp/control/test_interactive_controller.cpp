@@ -1,10 +1,10 @@
 // The interactive controller on a small two-armed robot holding a bar: the published path stays
 // within its limits, the object is followed along it, the status words say what happened, and
 // restore() returns to an earlier state. Also ShapeScene's twin and continuation.
+#include "control/two_arm_bar.hpp"
+
 #include <pliant/control/interactive_controller.hpp>
 #include <pliant/control/joint_limit_barrier.hpp>
-#include <pliant/kinematics/urdf_loader.hpp>
-#include <pliant/mesh/generators.hpp>
 
 #include <gtest/gtest.h>
 
@@ -15,47 +15,8 @@
 namespace pliant {
 namespace {
 
-// Each arm: a shoulder pitching about y (lifts its hand, 0.3 m out in x) and a wrist rolling
-// about x (tilts the bar's end, bending the bar into an arch).
-std::string two_arms(double lift_limit, bool wrists) {
-  auto arm = [&](const char* side, double y) {
-    const std::string s(side);
-    return "<link name='l1_" + s + "'/><link name='hand_" + s + "'/>"
-           "<joint name='j1_" + s + "' type='revolute'><parent link='base'/><child link='l1_" + s + "'/>"
-           "<origin xyz='0 " + std::to_string(y) + " 0.3'/><axis xyz='0 -1 0'/>"
-           "<limit lower='" + std::to_string(-lift_limit) + "' upper='" + std::to_string(lift_limit) +
-           "' velocity='3' effort='1'/></joint>"
-           "<joint name='j2_" + s + "' type='" + (wrists ? "revolute" : "fixed") + "'><parent link='l1_" + s +
-           "'/><child link='hand_" + s + "'/>"
-           "<origin xyz='0.3 0 0'/><axis xyz='1 0 0'/><limit lower='-3' upper='3' velocity='3' effort='1'/></joint>";
-  };
-  return "<robot name='two_arms'><link name='base'/>" + arm("l", 0.15) + arm("r", -0.15) + "</robot>";
-}
-
-std::shared_ptr<ShapeScene> bar_scene(double lift_limit = 1.0, bool wrists = true) {
-  auto robot = std::make_shared<const RobotModel>(load_urdf_string(two_arms(lift_limit, wrists)));
-  auto mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.03, 0.3, 0.03), {2, 15, 2}, Vec3(0.3, 0.0, 0.3)));
-  auto scene = std::make_shared<ShapeScene>(robot, mesh, Material{}, Vec3(0, 0, -9.81), 3e4, VecX::Zero(robot->nq()));
-  std::vector<Index> left, right;
-  for (Index i = 0; i < mesh->num_nodes(); ++i) {
-    const double y = mesh->rest_positions()(i, 1);
-    if (y > 0.13) left.push_back(i);
-    if (y < -0.13) right.push_back(i);
-  }
-  scene->add_grip("left", robot->link_index("hand_l"), Eigen::Map<VecXi>(left.data(), static_cast<Index>(left.size())));
-  scene->add_grip("right", robot->link_index("hand_r"), Eigen::Map<VecXi>(right.data(), static_cast<Index>(right.size())));
-  EXPECT_TRUE(scene->solve_reference().converged());
-  return scene;
-}
-
-Index middle_node(const ShapeScene& scene) {
-  const MatX3& X = scene.mesh().rest_positions();
-  Index best = 0;
-  for (Index i = 1; i < X.rows(); ++i)
-    if ((X.row(i) - Eigen::RowVector3d(0.3, 0.0, 0.31)).norm() < (X.row(best) - Eigen::RowVector3d(0.3, 0.0, 0.31)).norm())
-      best = i;
-  return best;
-}
+using testing::bar_scene;
+using testing::middle_node;
 
 TEST(ShapeScene, TwinIsIndependentAndFollowStaysOnTheBranch) {
   auto scene = bar_scene();
@@ -210,6 +171,70 @@ TEST(InteractiveController, RestoreReturnsToAnEarlierState) {
   outside[0] = 5.0;
   EXPECT_THROW(ctl.restore(outside, a.x, nodes, targets, MatX3(0, 3)), std::invalid_argument);
   ctl.stop();
+}
+
+// A term whose every evaluation throws: the thread dies at its first step.
+class ThrowingTerm final : public ObjectiveTerm {
+ public:
+  std::string name() const override { return "throwing"; }
+  bool depends_on_x() const override { return false; }
+  double value(const VecX&, const VecX&) const override { throw std::runtime_error("this term is broken"); }
+  void add_gradient(const VecX&, const VecX&, VecX&, VecX&) const override { throw std::runtime_error("this term is broken"); }
+};
+
+TEST(InteractiveController, ADeadThreadIsFailedWithItsErrorNotSettled) {
+  auto scene = bar_scene();
+  ControllerOptions opt;
+  opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  InteractiveController ctl(scene, {std::make_shared<ThrowingTerm>()}, nullptr, opt);
+  ctl.start();
+  const Index node = middle_node(*scene);
+  ctl.set_target(node, scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.02));
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_FALSE(ctl.wait_settled(10.0));
+  // it returned because the thread died, not at the timeout
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+  EXPECT_FALSE(ctl.running());
+  EXPECT_FALSE(ctl.settled());
+  const ControllerState s = ctl.state();
+  EXPECT_EQ(s.status, ControlStatus::FAILED);
+  EXPECT_NE(s.status_text.find("this term is broken"), std::string::npos) << s.status_text;
+  EXPECT_NE(ctl.last_error().find("this term is broken"), std::string::npos);
+  ctl.stop();
+  // a clean run, stopped: not settled, and no error
+  InteractiveController ok(scene, {}, nullptr, opt);
+  ok.start();
+  EXPECT_TRUE(ok.wait_settled(10.0));
+  ok.stop();
+  EXPECT_FALSE(ok.wait_settled(0.1));
+  EXPECT_TRUE(ok.last_error().empty());
+}
+
+TEST(InteractiveController, AControllerMadeWhileAnotherRunsStartsWhereThatOneStopped) {
+  // the GUI's optimizer switch: the next controller is built while the first still runs on the
+  // scene (the thread sanitizer run checks that the constructor reads none of its state)
+  auto scene = bar_scene();
+  ControllerOptions opt;
+  opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  InteractiveController first(scene, {}, nullptr, opt);
+  first.start();
+  const Index node = middle_node(*scene);
+  const Vec3 target = scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.02);
+  first.set_target(node, target);
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));  // let it work on the scene meanwhile
+  opt.optimizer.method = OptimizerMethod::LBFGS;
+  InteractiveController second(scene, {}, nullptr, opt);
+  EXPECT_EQ(second.state().theta.size(), 0);  // no snapshot before start()
+  ASSERT_TRUE(first.wait_settled(20.0));
+  const ControllerState last = first.state();
+  first.stop();
+  second.start();
+  EXPECT_EQ(second.state().theta, last.theta);
+  EXPECT_EQ(second.state().x, last.x);
+  second.set_target(node, target);
+  EXPECT_TRUE(second.wait_settled(20.0));
+  EXPECT_LE(second.state().error, opt.target_tolerance);
+  second.stop();
 }
 
 TEST(InteractiveController, RejectsBadOptionsByName) {
