@@ -420,26 +420,82 @@ def test_robot_bar_scene_from_any_robot():
         pliant.scenes.robot_bar(robot, ("gripper_l_grasp", "gripper_l_grasp"), pliant.robots.YUMI_REFERENCE)
 
 
-@pytest.mark.parametrize("method", ["bfgs", "lbfgs"])
-def test_quasi_newton_reaches_levenberg_marquardt_on_fig5_and_fig4(method):
-    """Near buckling (the Fig. 5 S) both used to stop with LINE_SEARCH_FAILED at 4.5-5.2 mm,
-    and L-BFGS ran out of iterations on the Fig. 4 frame. (Their speed is the benchmark's.)"""
+@pytest.fixture(scope="module")
+def paper_case():
+    """paper_case(case, method) -> OptimizationResult of the paper's cases, each run once per
+    module: "fig5" (the bar to the S-shaped centre-line, bench_control.fig5_case) and "fig4"
+    (the frame's four corners to their equilibrium at a known configuration)."""
     from pliant.bench_control import fig5_case
 
-    bar = pliant.scenes.yumi_bar()
-    lm = fig5_case(bar, "gauss_newton")[0]
-    qn = fig5_case(bar, method)[0]
+    runs = {}
+
+    def run(case, method):
+        if (case, method) not in runs:
+            if case == "fig5":
+                runs[case, method] = fig5_case(pliant.scenes.yumi_bar(), method)[0]
+            else:
+                frame = pliant.scenes.yumi_frame()
+                theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
+                frame.solve(theta_true)
+                X = frame.positions.copy()
+                corners = [frame.nearest_node(X.mean(axis=0) + d) for d in
+                           ([0.165, 0.165, 0], [0.165, -0.165, 0], [-0.165, 0.165, 0], [-0.165, -0.165, 0])]
+                frame.solve(frame.theta0)
+                obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
+                runs[case, method] = control.minimize(frame, obj, frame.theta0, method=method, max_iterations=200)
+        return runs[case, method]
+
+    return run
+
+
+def expect_iterations(r, pinned, margin):
+    """At most margin x the pinned count: an optimizer that silently gets slower fails."""
+    assert r.status == control.OptimizerStatus.CONVERGED, r.brief_report()
+    assert r.iterations <= int(margin * pinned), f"{r.iterations} iterations, pinned {pinned}: {r.brief_report()}"
+
+
+# (case, method): iterations measured when pinned, and the final mean error (mm) then
+PINNED_ITERATIONS = {
+    ("fig5", "gauss_newton"): (28, 0.9282),
+    ("fig4", "gauss_newton"): (11, 0.0),
+    ("fig5", "ipopt"): (41, 0.9924),
+    ("fig4", "ipopt"): (13, 0.0),
+}
+
+
+@pytest.mark.parametrize("case, method", sorted(PINNED_ITERATIONS))
+def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(paper_case, case, method):
+    """Within 25 % of the counts pinned, at the same final error (LM's predicted-decrease sign
+    error once doubled the Fig. 5 count at the same error, and passed everything else)."""
+    pinned, error_mm = PINNED_ITERATIONS[case, method]
+    r = paper_case(case, method)
+    expect_iterations(r, pinned, 1.25)
+    assert r.mean_error_mm <= 1.01 * error_mm + 1e-6, r.brief_report()
+
+
+# The quasi-Newton methods are being reworked for speed: these counts are today's, with a wider
+# margin; lower them with the rework.
+PINNED_QUASI_NEWTON_ITERATIONS = {
+    ("fig5", "bfgs"): 49,
+    ("fig4", "bfgs"): 23,
+    ("fig5", "lbfgs"): 50,
+    ("fig4", "lbfgs"): 23,
+}
+
+
+@pytest.mark.parametrize("case, method", sorted(PINNED_QUASI_NEWTON_ITERATIONS))
+def test_iteration_counts_of_bfgs_and_lbfgs_on_the_paper_cases(paper_case, case, method):
+    expect_iterations(paper_case(case, method), PINNED_QUASI_NEWTON_ITERATIONS[case, method], 1.5)
+
+
+@pytest.mark.parametrize("method", ["bfgs", "lbfgs"])
+def test_quasi_newton_reaches_levenberg_marquardt_on_fig5_and_fig4(paper_case, method):
+    """Near buckling (the Fig. 5 S) both used to stop with LINE_SEARCH_FAILED at 4.5-5.2 mm,
+    and L-BFGS ran out of iterations on the Fig. 4 frame. (Their speed is the benchmark's.)"""
+    lm, qn = paper_case("fig5", "gauss_newton"), paper_case("fig5", method)
     assert qn.status == control.OptimizerStatus.CONVERGED, qn.brief_report()
     assert qn.mean_error <= 1.01 * lm.mean_error, (qn.brief_report(), lm.brief_report())
-    frame = pliant.scenes.yumi_frame()
-    theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
-    frame.solve(theta_true)
-    X = frame.positions.copy()
-    corners = [frame.nearest_node(X.mean(axis=0) + d) for d in
-               ([0.165, 0.165, 0], [0.165, -0.165, 0], [-0.165, 0.165, 0], [-0.165, -0.165, 0])]
-    frame.solve(frame.theta0)
-    obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
-    r = control.minimize(frame, obj, frame.theta0, method=method, max_iterations=200)
+    r = paper_case("fig4", method)
     assert r.status == control.OptimizerStatus.CONVERGED and r.mean_error < 1e-6, r.brief_report()
 
 

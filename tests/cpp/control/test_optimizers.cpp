@@ -58,6 +58,21 @@ TEST_P(EachOptimizer, ReachesReachableTargets) {
   EXPECT_LT((r.theta - kTrue).cwiseAbs().maxCoeff(), 1e-3) << r.theta.transpose();
 }
 
+// Iterations to the 1e-6 m error tolerance when pinned: one more is allowed for Levenberg-Marquardt
+// and Ipopt; the quasi-Newton methods (being reworked) get half as many again.
+TEST(Optimizers, IterationCountsStayWhereTheyWere) {
+  const struct {
+    OptimizerMethod method;
+    int pinned, allowed;
+  } cases[] = {{OptimizerMethod::GAUSS_NEWTON, 3, 4}, {OptimizerMethod::IPOPT, 4, 5},
+               {OptimizerMethod::BFGS, 6, 9}, {OptimizerMethod::LBFGS, 6, 9}};
+  for (const auto& c : cases) {
+    const OptimizationResult r = run(c.method);
+    EXPECT_EQ(r.status, OptimizerStatus::CONVERGED) << r.brief_report();
+    EXPECT_LE(r.iterations, c.allowed) << to_string(c.method) << " pinned at " << c.pinned << ": " << r.brief_report();
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
                          ::testing::Values(OptimizerMethod::BFGS, OptimizerMethod::LBFGS, OptimizerMethod::GAUSS_NEWTON,
                                            OptimizerMethod::IPOPT),
