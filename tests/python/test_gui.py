@@ -378,12 +378,45 @@ def browser_app():
         assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
         client = next(iter(app.server.get_clients().values()))
         assert wait_for(lambda: client.camera.image_width > 0, 30)
-        time.sleep(2.0)  # the first frames
+        assert wait_for(lambda: drawn(screenshot(page)), 60), "the first frames"
         try:
             yield app, page, client, errors
         finally:
             browser.close()
             app.close()
+
+
+def screenshot(page):
+    """The page as an (h, w, 3) float image in [0, 1]."""
+    import matplotlib.image
+
+    return matplotlib.image.imread(io.BytesIO(page.screenshot()), format="png")[..., :3]
+
+
+def bar_and_robot_pixels(img):
+    """(bar-coloured, robot-grey) pixel counts left of the panel."""
+    scene_part = img[:, : int(0.6 * img.shape[1])]
+    r, g, b = scene_part[..., 0], scene_part[..., 1], scene_part[..., 2]
+    bar = int(np.sum((b - r > 0.2) & (g - r > 0.1)))  # the bar's light blue, shaded or not
+    grey = int(np.sum((np.ptp(scene_part, axis=2) < 0.03) & (scene_part.mean(axis=2) > 0.3)
+                      & (scene_part.mean(axis=2) < 0.85)))
+    return bar, grey
+
+
+def drawn(img):
+    """The bar and the robot are on the page."""
+    bar, grey = bar_and_robot_pixels(img)
+    return bar > 500 and grey > 5000
+
+
+def orange_near(img, px, radius=6):
+    """Whether a handle's orange is drawn within radius pixels of px (page pixels), not the bar's
+    blue or the robot's grey."""
+    x, y = int(round(px[0])), int(round(px[1]))
+    patch = img[max(0, y - radius): y + radius + 1, max(0, x - radius): x + radius + 1]
+    r, g, b = patch[..., 0], patch[..., 1], patch[..., 2]
+    # lit, the orange reads as tan (about 0.83, 0.75, 0.55): red over green over blue
+    return bool(np.any((r - b > 0.2) & (r > g) & (g - b > 0.1)))
 
 
 def drag(page, start, end, steps=12):
@@ -409,19 +442,14 @@ def canvas_size(page):
 
 
 def test_page_renders_robot_and_mesh(browser_app):
-    import matplotlib.image
-
     app, page, client, errors = browser_app
-    img = matplotlib.image.imread(io.BytesIO(page.screenshot()), format="png")[..., :3]
+    img = screenshot(page)
     w, h = canvas_size(page)
     assert img.shape[0] >= h - 1 and img.shape[1] >= w - 1
     scene_part = img[:, : int(0.6 * img.shape[1])]  # left of the panel
     not_white = np.mean(np.any(scene_part < 0.9, axis=2))
     assert not_white > 0.1, f"only {not_white:.1%} of the view is drawn"
-    r, g, b = scene_part[..., 0], scene_part[..., 1], scene_part[..., 2]
-    bar_pixels = np.sum((b - r > 0.2) & (g - r > 0.1))  # the bar's light blue, shaded or not
-    grey = np.sum((np.ptp(scene_part, axis=2) < 0.03) & (scene_part.mean(axis=2) > 0.3)
-                  & (scene_part.mean(axis=2) < 0.85))
+    bar_pixels, grey = bar_and_robot_pixels(img)
     assert bar_pixels > 500, f"the bar is not visible ({bar_pixels} bar-coloured pixels)"
     assert grey > 5000, f"the robot is not visible ({grey} grey pixels)"
     assert page.get_by_text("Mean target error").count() == 1
@@ -504,8 +532,8 @@ def test_centerline_mode_from_the_panel(browser_app):
     theta = session.state().theta.copy()
     cps = session.control_points
     w, h = canvas_size(page)
-    time.sleep(0.5)  # the control points appear
     px = project(client.camera, cps[1], w, h)
+    assert wait_for(lambda: orange_near(screenshot(page), px), 20), "the control point is not drawn"
     drag(page, px, (px[0], px[1] + 90))
     assert wait_for(lambda: np.linalg.norm(session.control_points[1] - cps[1]) > 0.01, 10), "no control point drag"
     assert wait_for(lambda: np.max(np.abs(session.state().theta - theta)) > 1e-3, 30), "the robot did not move"
