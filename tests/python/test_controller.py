@@ -75,6 +75,33 @@ def test_clear_remove_and_centerline(scene):
     assert arch_error < 2e-3
 
 
+def test_the_thread_evaluates_its_own_copies_of_the_terms(scene):
+    """Terms handed to a controller stay usable from Python while it runs: its thread gets its
+    own copies of C++ terms (the collision barrier keeps a forward-kinematics workspace), and
+    ``ctl.centerline`` is a copy of its centre-line term that mirrors the curve set."""
+    collisions = scene.collision_barrier()
+    ctl = control.Controller(scene, centerline=True, collisions=False, terms=[collisions])
+    rest = ctl.centerline.rest_centers
+    curve = rest.copy()
+    curve[:, 2] += 0.01 * np.sin(np.linspace(0, np.pi, len(rest)))
+    x = scene.positions.reshape(-1)
+    theta = scene.theta.copy()
+    expected = collisions.value(x, theta)
+    with ctl:
+        ctl.set_centerline(curve)
+        while not ctl.settled and ctl.running:  # Python evaluates its terms while the thread does
+            assert collisions.value(x, theta) == expected
+            ctl.centerline.centers(scene.mesh.rest_positions)
+            ctl.wait_settled(0.01)
+        assert ctl.wait_settled(10.0)
+        reference = scene.centerline_target()
+        reference.set_curve(curve)
+        np.testing.assert_array_equal(ctl.centerline.station_targets, reference.station_targets)
+        ctl.set_centerline(np.zeros((0, 3)))
+        assert not ctl.centerline.has_curve
+        assert ctl.wait_settled(10.0)
+
+
 def test_bad_input_and_lifecycle(scene):
     ctl = control.Controller(scene)
     with pytest.raises(IndexError):

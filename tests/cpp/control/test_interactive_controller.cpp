@@ -18,6 +18,18 @@ namespace {
 using testing::bar_scene;
 using testing::middle_node;
 
+// the controller options these tests run: Levenberg-Marquardt steps
+ControllerOptions gauss_newton_options() {
+  ControllerOptions o;
+  o.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  return o;
+}
+
+// where a node is now, raised by dz (m)
+Vec3 raised(const ShapeScene& scene, Index node, double dz) {
+  return scene.positions().segment<3>(3 * node) + Vec3(0.0, 0.0, dz);
+}
+
 TEST(ShapeScene, TwinIsIndependentAndFollowStaysOnTheBranch) {
   auto scene = bar_scene();
   auto twin = scene->twin();
@@ -77,13 +89,12 @@ void expect_within_limits(const Samples& run, const PathLimits& lim) {
 
 TEST(InteractiveController, PublishesAPathWithinItsLimitsAndSettlesOnReachableTargets) {
   auto scene = bar_scene();
-  ControllerOptions opt;
-  opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {}, nullptr, opt);
   EXPECT_FALSE(ctl.wait_settled(0.1));  // not started: never "settled"
   const Index node = middle_node(*scene);
   ctl.start();
-  ctl.set_target(node, scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.03));
+  ctl.set_target(node, raised(*scene, node, 0.03));
   const Samples run = sample_until_settled(ctl, 20.0);
   const ControllerState last = run.samples.back();
   EXPECT_EQ(last.status, ControlStatus::CONVERGED) << last.status_text;
@@ -109,12 +120,11 @@ TEST(InteractiveController, PublishesAPathWithinItsLimitsAndSettlesOnReachableTa
 TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
   {  // out of reach: 1 m above the bar, for arms (no wrists) that reach up short of their limits
     auto scene = bar_scene(3.0, false);
-    ControllerOptions opt;
-    opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+    ControllerOptions opt = gauss_newton_options();
     InteractiveController ctl(scene, {}, nullptr, opt);
     ctl.start();
     const Index node = middle_node(*scene);
-    ctl.set_target(node, scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 1.0));
+    ctl.set_target(node, raised(*scene, node, 1.0));
     const ControllerState last = sample_until_settled(ctl, 30.0).samples.back();
     EXPECT_EQ(last.status, ControlStatus::BEST_REACHABLE) << last.status_text;
     EXPECT_EQ(last.active_constraint, ActiveConstraint::REACH);
@@ -123,13 +133,12 @@ TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
   }
   {  // the shoulders can lift the hands by 1.5 cm only: lifting the bar's middle by 5 cm needs more
     auto scene = bar_scene(0.05);
-    ControllerOptions opt;
-    opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+    ControllerOptions opt = gauss_newton_options();
     auto limits = std::make_shared<JointLimitBarrier>(scene->robot().lower_limits(), scene->robot().upper_limits());
     InteractiveController ctl(scene, {limits}, nullptr, opt);
     ctl.start();
     const Index node = middle_node(*scene);
-    ctl.set_target(node, scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.05));
+    ctl.set_target(node, raised(*scene, node, 0.05));
     const ControllerState last = sample_until_settled(ctl, 30.0).samples.back();
     EXPECT_EQ(last.status, ControlStatus::BEST_REACHABLE) << last.status_text;
     EXPECT_EQ(last.active_constraint, ActiveConstraint::JOINT_LIMIT) << last.status_text;
@@ -140,12 +149,11 @@ TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
 
 TEST(InteractiveController, RestoreReturnsToAnEarlierState) {
   auto scene = bar_scene();
-  ControllerOptions opt;
-  opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {}, nullptr, opt);
   ctl.start();
   const Index node = middle_node(*scene);
-  const Vec3 first = scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.02);
+  const Vec3 first = raised(*scene, node, 0.02);
   ctl.set_target(node, first);
   const ControllerState a = sample_until_settled(ctl, 20.0).samples.back();
   ASSERT_EQ(a.status, ControlStatus::CONVERGED) << a.status_text;
@@ -184,12 +192,11 @@ class ThrowingTerm final : public ObjectiveTerm {
 
 TEST(InteractiveController, ADeadThreadIsFailedWithItsErrorNotSettled) {
   auto scene = bar_scene();
-  ControllerOptions opt;
-  opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {std::make_shared<ThrowingTerm>()}, nullptr, opt);
   ctl.start();
   const Index node = middle_node(*scene);
-  ctl.set_target(node, scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.02));
+  ctl.set_target(node, raised(*scene, node, 0.02));
   const auto t0 = std::chrono::steady_clock::now();
   EXPECT_FALSE(ctl.wait_settled(10.0));
   // it returned because the thread died, not at the timeout
@@ -214,12 +221,11 @@ TEST(InteractiveController, AControllerMadeWhileAnotherRunsStartsWhereThatOneSto
   // the GUI's optimizer switch: the next controller is built while the first still runs on the
   // scene (the thread sanitizer run checks that the constructor reads none of its state)
   auto scene = bar_scene();
-  ControllerOptions opt;
-  opt.optimizer.method = OptimizerMethod::GAUSS_NEWTON;
+  ControllerOptions opt = gauss_newton_options();
   InteractiveController first(scene, {}, nullptr, opt);
   first.start();
   const Index node = middle_node(*scene);
-  const Vec3 target = scene->positions().segment<3>(3 * node) + Vec3(0.0, 0.0, 0.02);
+  const Vec3 target = raised(*scene, node, 0.02);
   first.set_target(node, target);
   std::this_thread::sleep_for(std::chrono::milliseconds(20));  // let it work on the scene meanwhile
   opt.optimizer.method = OptimizerMethod::LBFGS;
