@@ -186,8 +186,8 @@ def cmd_gui(args) -> int:
         return EXIT_FAILED
     print(f"pliant gui: {scene.name} ({scene.mesh.num_nodes} nodes, {scene.mesh.num_tets} tets), "
           f"optimizer {args.method}", flush=True)
-    print(f"pliant gui: open {app.url} in a browser" + ("" if args.duration else "; Ctrl-C stops"), flush=True)
-    try:
+    try:  # from the line that says so on, Ctrl-C stops cleanly
+        print(f"pliant gui: open {app.url} in a browser" + ("" if args.duration else "; Ctrl-C stops"), flush=True)
         app.serve(duration=args.duration)
     except KeyboardInterrupt:
         pass  # serve() has closed the app: the arms hold, the server stops

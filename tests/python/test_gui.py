@@ -318,8 +318,7 @@ def test_cli_gui_stops_on_ctrl_c():
         while "open http" not in line and time.monotonic() - t0 < 60:
             line = p.stdout.readline()
         assert "open http://127.0.0.1:" in line
-        time.sleep(0.5)
-        p.send_signal(signal.SIGINT)
+        p.send_signal(signal.SIGINT)  # at once: from that line on, Ctrl-C stops it cleanly
         out, err = p.communicate(timeout=30)
     finally:
         if p.poll() is None:

@@ -108,9 +108,9 @@ class GuiApp:
 
     def serve(self, duration: float | None = None) -> None:
         """Run until Ctrl-C (or ``duration`` seconds), then close."""
-        self.start()
         t0 = time.monotonic()
-        try:
+        try:  # a Ctrl-C while starting closes too
+            self.start()
             while duration is None or time.monotonic() - t0 < duration:
                 time.sleep(0.1)
         finally:
