@@ -10,14 +10,20 @@ namespace pliant {
 
 namespace {
 
-// The cross-section of a tet mesh by the plane {X : X . a = s}, as an area-weighted centroid:
-// each tet the plane cuts contributes its section polygon (a triangle or a quad whose corners lie
-// on tet edges), the polygon's rest area weighting its centroid. Corners are interpolated along
-// their edges, so the centroid is a fixed linear combination of node positions (the weights
-// returned, summing to 1), exactly the rest section's centroid at rest and carried by the
-// deformation like material points are. Nodes within `tolerance` of the plane count as lying
-// on `zero_side` of it (the plane is taken infinitesimally to the other side), so a plane
-// through a node layer or through an end face cuts a well-defined section.
+// a section polygon's corner: the point (1 - t) X_i + t X_j where the plane crosses edge (i, j)
+struct Corner {
+  Index i, j;
+  double t;
+};
+
+// The cross-section of a tet mesh by the plane {X : X . a = s} (along[i] = X_i . a), as an
+// area-weighted centroid: each tet the plane cuts contributes its section polygon (a triangle or
+// a quad whose corners lie on tet edges), the polygon's rest area weighting its centroid.
+// Corners are interpolated along their edges, so the centroid is a fixed linear combination of
+// node positions (the weights returned, summing to 1), exactly the rest section's centroid at
+// rest and carried by the deformation like material points are. Nodes within `tolerance` of the plane count as below
+// it when zero_below, else above (the plane is taken infinitesimally to the other side of them),
+// so a plane through a node layer or through an end face cuts a well-defined section.
 std::vector<std::pair<Index, double>> section_weights(const TetMesh& mesh, const VecX& along, double s, double tolerance,
                                                       bool zero_below, double& area) {
   const MatX3& X = mesh.rest_positions();
@@ -40,11 +46,6 @@ std::vector<std::pair<Index, double>> section_weights(const TetMesh& mesh, const
       }
     }
     if (nb == 0 || na == 0) continue;
-    // a polygon corner: the point on edge (below b, above c) where the plane crosses it
-    struct Corner {
-      Index i, j;
-      double t;  // position (1 - t) X_i + t X_j
-    };
     auto corner = [&](int b, int c) {
       const double db = d_below[static_cast<size_t>(b)], dc = d_above[static_cast<size_t>(c)];
       return Corner{below[static_cast<size_t>(b)], above[static_cast<size_t>(c)], db / (db - dc)};
