@@ -527,7 +527,7 @@ def test_stability_barrier_gradient_matches_finite_differences():
     f, g = core.reduced_value_and_gradient(scene.core, obj, q)
     assert f > 0 and np.max(np.abs(g)) > 0
     h = 1e-5
-    for k in (0, 3, 5, 9, 12):
+    for k in range(14):
         values = []
         for sign in (1, -1):
             scene.core.set_state(q, x0)
