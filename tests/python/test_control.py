@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import pliant
+from conftest import gmsh_bar, jittered_bar
 from pliant import control
 
 
@@ -41,45 +42,117 @@ def test_default_scene_holds_the_bar(scene):
     assert len(scene.core.grip_node_sets()) == 2 and all(len(g) == 32 for g in scene.core.grip_node_sets())
 
 
-def test_objective_terms_match_finite_differences(scene, bent_theta):
+def central_gradient(f, v, h, components):
+    """Central differences of the scalar f at v for the given components."""
+    out = np.zeros(len(components))
+    for n, i in enumerate(components):
+        e = np.zeros(v.size)
+        e[i] = h
+        out[n] = (f(v + e) - f(v - e)) / (2 * h)
+    return out
+
+
+def central_jacobian(g, v, h):
+    """Central differences of the vector function g at v: column i is dg/dv_i."""
+    cols = []
+    for i in range(v.size):
+        e = np.zeros(v.size)
+        e[i] = h
+        cols.append((np.asarray(g(v + e)) - np.asarray(g(v - e))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+@pytest.fixture(scope="module")
+def near_limits(scene, bent_theta):
+    """bent_theta with four joints within the default barrier's 0.1 rad of a limit: two near
+    the lower, two near the upper, on the barrier's cubic start and on its quadratic part."""
+    lo, hi = scene.robot.lower_limits, scene.robot.upper_limits
+    theta = bent_theta.copy()
+    theta[1], theta[4] = lo[1] + 0.07, lo[4] + 0.02
+    theta[8], theta[11] = hi[8] - 0.03, hi[11] - 0.08
+    return theta
+
+
+def expect_term_derivatives_match(term, x, theta, rng, h=1e-6):
+    """Value, theta-gradient (all components) and x-gradient (every component where it is
+    non-zero plus a random sample of the rest) against central differences, the term asserted
+    active first."""
+    assert term.value(x, theta) != 0, f"{term.name} is not active here"
+    gx, gt = term.gradients(x, theta)
+    assert np.any(gt != 0) or np.any(gx != 0), f"{term.name}: zero gradient"
+    fd = central_gradient(lambda q: term.value(x, q), theta, h, range(theta.size))
+    np.testing.assert_allclose(gt, fd, rtol=1e-5, atol=1e-7 * max(1.0, np.abs(fd).max()), err_msg=term.name)
+    if term.depends_on_x:
+        active = np.flatnonzero(gx)
+        assert active.size > 0, f"{term.name}: zero x-gradient"
+        comps = np.r_[rng.choice(active, min(40, active.size), replace=False), rng.choice(x.size, 20, replace=False)]
+        fd = central_gradient(lambda y: term.value(y, theta), x, h, comps)
+        np.testing.assert_allclose(gx[comps], fd, rtol=1e-5, atol=1e-7 * max(1.0, np.abs(fd).max()), err_msg=term.name)
+    if term.num_residuals:
+        r = term.residuals(x, theta)
+        assert 0.5 * r @ r == pytest.approx(term.value(x, theta), rel=1e-12)
+        S = rng.normal(size=(x.size, theta.size))  # any dx/dtheta: J = dr/dx S + dr/dtheta
+        J = term.residual_jacobian(x, theta, S)
+        assert np.any(J != 0)
+        fd = central_jacobian(lambda q: term.residuals(x + S @ (q - theta), q), theta, h)
+        np.testing.assert_allclose(J, fd, atol=1e-6 * max(1.0, np.abs(fd).max()), err_msg=term.name)
+
+
+def test_objective_terms_match_finite_differences(scene, bent_theta, near_limits):
     rng = np.random.default_rng(5)
     scene.solve(bent_theta)
     x = scene.positions.reshape(-1)
     theta = scene.theta.copy()
     centre = scene.centerline_target()
     centre.set_curve(np.array([[0.45, 0.2, 0.3], [0.45, 0.0, 0.4], [0.45, -0.2, 0.3]]))
-    terms = [scene.node_targets([3, 100, 300], x.reshape(-1, 3)[[3, 100, 300]] + 0.01, weight=2.0), centre,
-             scene.joint_limit_barrier(control.Barrier(10.0, 1.0, 0.3)),  # wide activation: active here
-             scene.collision_barrier(control.Barrier(10.0, 0.05, 0.02)), control.Smoothness(scene.theta0, 3.0)]
-    h = 1e-6
-    for term in terms:
-        gx, gt = term.gradients(x, theta)
-        for k in rng.choice(14, 4, replace=False):
-            e = np.zeros(14)
-            e[k] = h
-            fd = (term.value(x, theta + e) - term.value(x, theta - e)) / (2 * h)
-            assert gt[k] == pytest.approx(fd, rel=1e-5, abs=1e-8), (term.name, k)
-        for i in rng.choice(x.size, 6, replace=False):
-            e = np.zeros(x.size)
-            e[i] = h
-            fd = (term.value(x + e, theta) - term.value(x - e, theta)) / (2 * h)
-            assert gx[i] == pytest.approx(fd, rel=1e-5, abs=1e-8), (term.name, i)
-        if term.num_residuals:
-            r = term.residuals(x, theta)
-            assert 0.5 * r @ r == pytest.approx(term.value(x, theta), rel=1e-12)
-            S = rng.normal(size=(x.size, 14))  # any dx/dtheta: J = dr/dx S
-            J = term.residual_jacobian(x, theta, S)
-            for k in range(2):
-                fd = (term.residuals(x + h * S[:, k], theta) - term.residuals(x - h * S[:, k], theta)) / (2 * h)
-                np.testing.assert_allclose(J[:, k], fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
-    # the joint-limit barrier's Hessian is exact
-    jl = terms[2]
-    H = jl.theta_hessian(theta)
-    for k in range(14):
-        e = np.zeros(14)
-        e[k] = h
-        fd = (jl.gradients(x, theta + e)[1] - jl.gradients(x, theta - e)[1]) / (2 * h)
-        np.testing.assert_allclose(H[:, k], fd, atol=1e-4)
+    nodes = [3, 100, 300]
+    for term in (scene.node_targets(nodes, x.reshape(-1, 3)[nodes] + 0.01, weight=2.0), centre,
+                 control.Smoothness(scene.theta0, 3.0)):
+        expect_term_derivatives_match(term, x, theta, rng)
+    limits = scene.joint_limit_barrier()  # the default barrier, active at the four joints near a limit
+    gt = limits.gradients(x, near_limits)[1]
+    assert set(np.flatnonzero(gt)) == {1, 4, 8, 11}
+    assert gt[1] < 0 and gt[4] < 0 and gt[8] > 0 and gt[11] > 0  # each pushes away from its limit
+    expect_term_derivatives_match(limits, x, near_limits, rng)
+    # theta-linear constraints: its Hessian is exact
+    H = limits.theta_hessian(near_limits)
+    assert np.all(np.diag(H)[[1, 4, 8, 11]] > 0)
+    fd = central_jacobian(lambda q: limits.gradients(x, q)[1], near_limits, 1e-6)
+    np.testing.assert_allclose(H, fd, atol=1e-6 * np.abs(fd).max())
+
+
+def test_collision_barrier_gradient_and_gauss_newton_hessian(scene, bent_theta):
+    """Active for most joints (a wide activation); the theta-Hessian is Gauss-Newton,
+    sum_p b''(d_p) grad d_p grad d_p^T, and with the left-out sum_p b'(d_p) hess d_p it is the
+    Hessian: both witnessed by differences of the robot's distances alone."""
+    rng = np.random.default_rng(6)
+    barrier = control.Barrier(10.0, 0.15, 0.05)
+    term = scene.collision_barrier(barrier)
+    x = np.zeros(3 * scene.mesh.num_nodes)  # the term does not look at x
+    theta = bent_theta
+    d = scene.robot.collision_distances(theta)
+    active = np.flatnonzero(d < barrier.activation)
+    assert active.size >= 3
+    expect_term_derivatives_match(term, x, theta, rng)
+    gt = term.gradients(x, theta)[1]
+    # all 14 components are compared, and most are far from zero (the rest are joints whose
+    # motion moves no active pair's distance to first order here)
+    assert np.count_nonzero(np.abs(gt) > 1e-6 * np.abs(gt).max()) >= 10, gt
+
+    def distances(q):
+        return scene.robot.collision_distances(q)[active]
+
+    grad_d = central_jacobian(distances, theta, 1e-6)  # (pairs, 14)
+    hess_d = central_jacobian(lambda q: central_jacobian(distances, q, 1e-5), theta, 1e-4)  # (pairs, 14, 14)
+    b1 = np.array([barrier.derivative(v) for v in d[active]])
+    b2 = np.array([barrier.second_derivative(v) for v in d[active]])
+    H = term.theta_hessian(theta)
+    assert np.abs(H).max() > 0
+    gauss_newton = np.einsum("p,pi,pj->ij", b2, grad_d, grad_d)
+    np.testing.assert_allclose(H, gauss_newton, atol=1e-6 * np.abs(gauss_newton).max())
+    full = central_jacobian(lambda q: term.gradients(x, q)[1], theta, 1e-6)
+    np.testing.assert_allclose(H + np.einsum("p,pij->ij", b1, hess_d), full, atol=1e-4 * np.abs(full).max())
+    assert np.linalg.eigvalsh(H).min() >= -1e-9 * np.abs(H).max()
 
 
 def test_barrier_is_c2():
@@ -255,6 +328,28 @@ def test_frame_scene_and_centerline_s_curve():
     assert bar.validate().ok
 
 
+@pytest.mark.parametrize("make_mesh", [jittered_bar, gmsh_bar], ids=["jittered", "gmsh"])
+def test_centerline_target_on_bars_without_node_layers(make_mesh):
+    """Any station count, any tet mesh of the bar: the rest shape lies on its own centre-line
+    (the straight axis through the bar's centre, end to end), and the Fig. 5 demo runs."""
+    from pliant.bench_control import fig5_case
+
+    scene = pliant.scenes.yumi_bar(mesh=make_mesh())
+    X, a = scene.mesh.rest_positions, np.asarray(scene.axis)
+    centre = 0.5 * (X.min(axis=0) + X.max(axis=0))  # a box is symmetric about its centre
+    s = X @ a
+    axis_line = np.array([centre + (s.min() - centre @ a) * a, centre + (s.max() - centre @ a) * a])
+    for stations in (7, 20, 28, 41):
+        term = scene.centerline_target(stations)
+        term.set_curve(axis_line)
+        errors = np.asarray(term.target_distances(X.reshape(-1)))
+        assert errors.max() < 1e-4, (stations, errors.max())  # below 0.1 mm (in fact ~1e-13 m)
+        np.testing.assert_allclose(np.diff(term.rest_arc_lengths), (s.max() - s.min()) / (stations - 1), rtol=1e-9)
+    r = fig5_case(scene, "gauss_newton", max_iterations=80)[0]
+    assert r.status == control.OptimizerStatus.CONVERGED and r.mean_error_mm < 0.1 * r.history[0].error * 1e3, \
+        r.brief_report()
+
+
 def test_review_regressions(scene):
     """Failure paths found in review: each must leave the scene consistent."""
     import pliant.control as C
@@ -296,6 +391,8 @@ def test_review_regressions(scene):
     np.testing.assert_array_equal(sc.theta, theta)
 
 
+# a deadlock holds the GIL, so only the thread method (which ends the run) can report it
+@pytest.mark.timeout(60, method="thread")
 def test_dropping_a_running_controller_with_a_python_term_does_not_hang(scene):
     class Slow(control.UserTerm):
         def value(self, x, theta):
@@ -323,26 +420,82 @@ def test_robot_bar_scene_from_any_robot():
         pliant.scenes.robot_bar(robot, ("gripper_l_grasp", "gripper_l_grasp"), pliant.robots.YUMI_REFERENCE)
 
 
-@pytest.mark.parametrize("method", ["bfgs", "lbfgs"])
-def test_quasi_newton_reaches_levenberg_marquardt_on_fig5_and_fig4(method):
-    """Near buckling (the Fig. 5 S) both used to stop with LINE_SEARCH_FAILED at 4.5-5.2 mm,
-    and L-BFGS ran out of iterations on the Fig. 4 frame. (Their speed is the benchmark's.)"""
+@pytest.fixture(scope="module")
+def paper_case():
+    """paper_case(case, method) -> OptimizationResult of the paper's cases, each run once per
+    module: "fig5" (the bar to the S-shaped centre-line, bench_control.fig5_case) and "fig4"
+    (the frame's four corners to their equilibrium at a known configuration)."""
     from pliant.bench_control import fig5_case
 
-    bar = pliant.scenes.yumi_bar()
-    lm = fig5_case(bar, "gauss_newton")[0]
-    qn = fig5_case(bar, method)[0]
+    runs = {}
+
+    def run(case, method):
+        if (case, method) not in runs:
+            if case == "fig5":
+                runs[case, method] = fig5_case(pliant.scenes.yumi_bar(), method)[0]
+            else:
+                frame = pliant.scenes.yumi_frame()
+                theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
+                frame.solve(theta_true)
+                X = frame.positions.copy()
+                corners = [frame.nearest_node(X.mean(axis=0) + d) for d in
+                           ([0.165, 0.165, 0], [0.165, -0.165, 0], [-0.165, 0.165, 0], [-0.165, -0.165, 0])]
+                frame.solve(frame.theta0)
+                obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
+                runs[case, method] = control.minimize(frame, obj, frame.theta0, method=method, max_iterations=200)
+        return runs[case, method]
+
+    return run
+
+
+def expect_iterations(r, pinned, margin):
+    """At most margin x the pinned count: an optimizer that silently gets slower fails."""
+    assert r.status == control.OptimizerStatus.CONVERGED, r.brief_report()
+    assert r.iterations <= int(margin * pinned), f"{r.iterations} iterations, pinned {pinned}: {r.brief_report()}"
+
+
+# (case, method): iterations measured when pinned, and the final mean error (mm) then
+PINNED_ITERATIONS = {
+    ("fig5", "gauss_newton"): (28, 0.9282),
+    ("fig4", "gauss_newton"): (11, 0.0),
+    ("fig5", "ipopt"): (41, 0.9924),
+    ("fig4", "ipopt"): (13, 0.0),
+}
+
+
+@pytest.mark.parametrize("case, method", sorted(PINNED_ITERATIONS))
+def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(paper_case, case, method):
+    """Within 25 % of the counts pinned, at the same final error (LM's predicted-decrease sign
+    error once doubled the Fig. 5 count at the same error, and passed everything else)."""
+    pinned, error_mm = PINNED_ITERATIONS[case, method]
+    r = paper_case(case, method)
+    expect_iterations(r, pinned, 1.25)
+    assert r.mean_error_mm <= 1.01 * error_mm + 1e-6, r.brief_report()
+
+
+# The quasi-Newton methods are being reworked for speed: these counts are today's, with a wider
+# margin; lower them with the rework.
+PINNED_QUASI_NEWTON_ITERATIONS = {
+    ("fig5", "bfgs"): 49,
+    ("fig4", "bfgs"): 23,
+    ("fig5", "lbfgs"): 50,
+    ("fig4", "lbfgs"): 23,
+}
+
+
+@pytest.mark.parametrize("case, method", sorted(PINNED_QUASI_NEWTON_ITERATIONS))
+def test_iteration_counts_of_bfgs_and_lbfgs_on_the_paper_cases(paper_case, case, method):
+    expect_iterations(paper_case(case, method), PINNED_QUASI_NEWTON_ITERATIONS[case, method], 1.5)
+
+
+@pytest.mark.parametrize("method", ["bfgs", "lbfgs"])
+def test_quasi_newton_reaches_levenberg_marquardt_on_fig5_and_fig4(paper_case, method):
+    """Near buckling (the Fig. 5 S) both used to stop with LINE_SEARCH_FAILED at 4.5-5.2 mm,
+    and L-BFGS ran out of iterations on the Fig. 4 frame. (Their speed is the benchmark's.)"""
+    lm, qn = paper_case("fig5", "gauss_newton"), paper_case("fig5", method)
     assert qn.status == control.OptimizerStatus.CONVERGED, qn.brief_report()
     assert qn.mean_error <= 1.01 * lm.mean_error, (qn.brief_report(), lm.brief_report())
-    frame = pliant.scenes.yumi_frame()
-    theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
-    frame.solve(theta_true)
-    X = frame.positions.copy()
-    corners = [frame.nearest_node(X.mean(axis=0) + d) for d in
-               ([0.165, 0.165, 0], [0.165, -0.165, 0], [-0.165, 0.165, 0], [-0.165, -0.165, 0])]
-    frame.solve(frame.theta0)
-    obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
-    r = control.minimize(frame, obj, frame.theta0, method=method, max_iterations=200)
+    r = paper_case("fig4", method)
     assert r.status == control.OptimizerStatus.CONVERGED and r.mean_error < 1e-6, r.brief_report()
 
 
@@ -374,7 +527,7 @@ def test_stability_barrier_gradient_matches_finite_differences():
     f, g = core.reduced_value_and_gradient(scene.core, obj, q)
     assert f > 0 and np.max(np.abs(g)) > 0
     h = 1e-5
-    for k in (0, 3, 5, 9, 12):
+    for k in range(14):
         values = []
         for sign in (1, -1):
             scene.core.set_state(q, x0)

@@ -38,10 +38,12 @@ def test_targets_changed_from_another_thread_while_running(scene):
         dragger = threading.Thread(target=drag)
         watcher.start()
         dragger.start()
-        dragger.join()
+        dragger.join(timeout=30.0)
+        assert not dragger.is_alive(), "the dragging thread hangs"
         assert ctl.wait_settled(10.0)
         stop.set()
-        watcher.join()
+        watcher.join(timeout=30.0)
+        assert not watcher.is_alive(), "the watching thread hangs"
         state = ctl.state
     assert state.error < 1e-4  # 0.1 mm
     np.testing.assert_allclose(state.x[node], start + [0, 0, 0.03], atol=1e-4)
@@ -71,6 +73,33 @@ def test_clear_remove_and_centerline(scene):
         assert ctl.wait_settled(10.0)
         assert np.isnan(ctl.state.error)  # no targets left
     assert arch_error < 2e-3
+
+
+def test_the_thread_evaluates_its_own_copies_of_the_terms(scene):
+    """Terms handed to a controller stay usable from Python while it runs: its thread gets its
+    own copies of C++ terms (the collision barrier keeps a forward-kinematics workspace), and
+    ``ctl.centerline`` is a copy of its centre-line term that mirrors the curve set."""
+    collisions = scene.collision_barrier()
+    ctl = control.Controller(scene, centerline=True, collisions=False, terms=[collisions])
+    rest = ctl.centerline.rest_centers
+    curve = rest.copy()
+    curve[:, 2] += 0.01 * np.sin(np.linspace(0, np.pi, len(rest)))
+    x = scene.positions.reshape(-1)
+    theta = scene.theta.copy()
+    expected = collisions.value(x, theta)
+    with ctl:
+        ctl.set_centerline(curve)
+        while not ctl.settled and ctl.running:  # Python evaluates its terms while the thread does
+            assert collisions.value(x, theta) == expected
+            ctl.centerline.centers(scene.mesh.rest_positions)
+            ctl.wait_settled(0.01)
+        assert ctl.wait_settled(10.0)
+        reference = scene.centerline_target()
+        reference.set_curve(curve)
+        np.testing.assert_array_equal(ctl.centerline.station_targets, reference.station_targets)
+        ctl.set_centerline(np.zeros((0, 3)))
+        assert not ctl.centerline.has_curve
+        assert ctl.wait_settled(10.0)
 
 
 def test_bad_input_and_lifecycle(scene):
@@ -164,7 +193,7 @@ def test_status_words_for_met_and_unreachable_targets(scene):
         assert st.active_constraint != control.ActiveConstraint.NONE and st.status_text.startswith("best reachable (")
 
 
-def test_wait_settled_is_false_for_a_dead_or_unstarted_controller(scene):
+def test_wait_settled_raises_for_a_dead_thread_and_is_false_when_not_running(scene):
     class Broken(control.UserTerm):
         def __init__(self):
             super().__init__("broken", True)
@@ -176,16 +205,26 @@ def test_wait_settled_is_false_for_a_dead_or_unstarted_controller(scene):
             raise RuntimeError("this term is broken")
 
     ctl = control.Controller(scene)
-    assert not ctl.wait_settled(0.2)  # not started
+    t0 = time.monotonic()
+    assert not ctl.wait_settled(5.0)  # not started: False at once, no exception
+    assert time.monotonic() - t0 < 1.0 and ctl.error is None
     bad = control.Controller(scene, terms=[Broken()])
     bad.start()
     bad.set_target(3, scene.positions[3] + [0, 0, 0.01])
     t0 = time.monotonic()
-    assert not bad.wait_settled(10.0)
-    assert time.monotonic() - t0 < 5.0  # returns when the thread dies, not at the timeout
+    with pytest.raises(control.ControllerFailed, match="this term is broken"):
+        bad.wait_settled(10.0)
+    assert time.monotonic() - t0 < 5.0  # raised when the thread died, not at the timeout
     assert bad.state.status == control.ControlStatus.FAILED and "broken" in bad.state.status_text
-    with pytest.raises(RuntimeError, match="broken"):
+    assert not bad.running and "this term is broken" in bad.error
+    with pytest.raises(control.ControllerFailed, match="broken"):
+        bad.wait_settled(1.0)  # again, later: still the thread's error, never a plain False
+    with pytest.raises(control.ControllerFailed, match="broken"):
         bad.stop()
+    # a controller that ran and was stopped without error: False, not an exception
+    with control.Controller(scene) as ok:
+        assert ok.wait_settled(10.0)
+    assert not ok.wait_settled(0.5)
 
 
 def test_bad_controller_options_are_named(scene):
