@@ -1,3 +1,5 @@
+import signal
+
 import numpy as np
 import pytest
 
@@ -35,7 +37,10 @@ def gmsh_bar(mesh_size: float = 0.008):
     gmsh = pytest.importorskip("gmsh")
     box = pliant.default_bar()
     lo, hi = box.rest_positions.min(axis=0), box.rest_positions.max(axis=0)
-    gmsh.initialize(["-noenv"])
+    gmsh.initialize(["-noenv"], interruptible=False)
+    # Gmsh's initialisation puts SIGPIPE back to the default (terminate) at C level; Python ignores
+    # it so that a write to a closed socket is a BrokenPipeError, as later tests (RWS) rely on
+    signal.signal(signal.SIGPIPE, signal.SIG_IGN)
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("bar")

@@ -333,7 +333,7 @@ def test_cli_gui_stops_on_ctrl_c():
     (["--mesh", "no-such-mesh.msh"], "no-such-mesh.msh"),
     (["--method", "newton"], "unknown --method"),
     (["--method", "ipopt"], "Ipopt runs whole solves"),
-    (["--duration", "-1"], "--duration must be positive"),
+    (["--duration", "-1"], "--duration must be a positive finite number"),
     (["--scene", "torus"], "invalid choice"),
 ])
 def test_cli_gui_bad_arguments(args, message):
