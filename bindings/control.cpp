@@ -55,6 +55,22 @@ auto copy_of() {
   return [](const Term& t) { return Term(t); };
 }
 
+// A scene method as a Python entry point that refuses to run while a controller drives the
+// scene from its own thread (the solver's factorization and state are not shared).
+template <typename Method>
+struct Guarded;
+template <typename R, typename... A>
+struct Guarded<R (ShapeScene::*)(A...)> {
+  template <R (ShapeScene::*M)(A...)>
+  static auto wrap(const char* name) {
+    return [name](ShapeScene& s, A... a) -> R {
+      s.check_not_claimed(name);
+      return (s.*M)(std::forward<A>(a)...);
+    };
+  }
+};
+#define PLIANT_GUARDED(method) Guarded<decltype(&ShapeScene::method)>::template wrap<&ShapeScene::method>(#method)
+
 }  // namespace
 
 void bind_control(nb::module_& m) {
@@ -71,32 +87,37 @@ void bind_control(nb::module_& m) {
            },
            "robot"_a, "mesh"_a, "material"_a, "gravity"_a, "grip_stiffness"_a, "theta0"_a,
            "options"_a = StaticsOptions{})
-      .def("add_grip", &ShapeScene::add_grip, "name"_a, "link"_a, "nodes"_a,
+      .def("add_grip", PLIANT_GUARDED(add_grip), "name"_a, "link"_a, "nodes"_a,
            "Grip nodes (k,) with the link at theta0 (their rest positions are held there).")
-      .def("solve", &ShapeScene::solve, "theta"_a, "continuation"_a = true, nb::call_guard<nb::gil_scoped_release>(),
+      .def("solve", PLIANT_GUARDED(solve), "theta"_a, "continuation"_a = true, nb::call_guard<nb::gil_scoped_release>(),
            "Statics at theta (rad), warm-started; continuation=True retries a failure in 2, 4, 8, 16 steps.\n"
            "Returns a StaticsSummary; failure keeps the previous state.")
-      .def("solve_reference", &ShapeScene::solve_reference, nb::call_guard<nb::gil_scoped_release>())
+      .def("solve_reference", PLIANT_GUARDED(solve_reference), nb::call_guard<nb::gil_scoped_release>())
       .def(
-          "set_state", [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x) { s.set_state(theta, flatten(x)); },
+          "set_state",
+          [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x) {
+            s.check_not_claimed("set_state");
+            s.set_state(theta, flatten(x));
+          },
           "theta"_a, "positions"_a,
           "Return exactly to an equilibrium (theta, x) this scene reached before (no solve).")
       .def_prop_ro("theta", &ShapeScene::theta)
       .def_prop_ro("theta0", &ShapeScene::theta0)
       .def_prop_ro("positions", [](const ShapeScene& s) { return to_positions(s.positions()); }, "(n, 3) m")
       .def_prop_ro("solved", &ShapeScene::solved)
-      .def("sensitivity", &ShapeScene::sensitivity, nb::call_guard<nb::gil_scoped_release>(),
+      .def("sensitivity", PLIANT_GUARDED(sensitivity), nb::call_guard<nb::gil_scoped_release>(),
            "dx/dtheta (3n, nq): H^-1 dF/dtheta from the factorization at the solution.")
-      .def("adjoint", &ShapeScene::adjoint, "g"_a, nb::call_guard<nb::gil_scoped_release>(),
+      .def("adjoint", PLIANT_GUARDED(adjoint), "g"_a, nb::call_guard<nb::gil_scoped_release>(),
            "(dF/dtheta)^T H^-1 g for g = dO/dx (3n,): the adjoint part of dO/dtheta.")
-      .def("finite_difference_sensitivity", &ShapeScene::finite_difference_sensitivity, "h"_a = 1e-6,
+      .def("finite_difference_sensitivity", PLIANT_GUARDED(finite_difference_sensitivity), "h"_a = 1e-6,
            nb::call_guard<nb::gil_scoped_release>(), "Central differences of x(theta): 2 nq statics solves.")
-      .def("follow", &ShapeScene::follow, "theta"_a, "max_piece"_a = 0.02, nb::call_guard<nb::gil_scoped_release>(),
+      .def("follow", PLIANT_GUARDED(follow), "theta"_a, "max_piece"_a = 0.02, nb::call_guard<nb::gil_scoped_release>(),
            "Move to theta along the straight joint path by predictor-corrector continuation (pieces of at\n"
            "most max_piece rad); returns a PathStepSummary (reached, pieces, max_correction in m).")
       .def(
           "lowest_modes",
           [](ShapeScene& s, int count, int max_iterations, double tolerance) {
+            s.check_not_claimed("lowest_modes");
             ModeOptions o;
             o.count = count;
             o.max_iterations = max_iterations;
@@ -106,9 +127,9 @@ void bind_control(nb::module_& m) {
           },
           "count"_a = 1, "max_iterations"_a = 60, "tolerance"_a = 1e-8,
           "The softest modes of H v = lambda M v at the current state (lambda in 1/s^2).")
-      .def("stability_margin", &ShapeScene::stability_margin, nb::call_guard<nb::gil_scoped_release>(),
+      .def("stability_margin", PLIANT_GUARDED(stability_margin), nb::call_guard<nb::gil_scoped_release>(),
            "lambda_min of H v = lambda M v at the current state (1/s^2): zero at buckling.")
-      .def("find_equilibria", &ShapeScene::find_equilibria, "modes"_a = 3,
+      .def("find_equilibria", PLIANT_GUARDED(find_equilibria), "modes"_a = 3,
            "amplitudes"_a = std::vector<double>{0.01, 0.03, 0.1}, "distinct"_a = 1e-3,
            nb::call_guard<nb::gil_scoped_release>(),
            "Other stable equilibria at the current theta (perturbed along the softest modes and re-solved);\n"

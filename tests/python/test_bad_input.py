@@ -270,3 +270,28 @@ def test_ipopt_keeps_to_one_iteration_budget_and_the_time_limit():
     r = control.minimize(scene, objective, scene.theta0, method="ipopt", time_limit=0.05)
     assert r.status.name == "TIME_LIMIT"
     assert time.perf_counter() - t0 < 5
+
+
+def test_a_scene_driven_by_a_controller_refuses_other_users():
+    # was: a segfault in CHOLMOD within seconds, or both threads spinning forever
+    from pliant import control, scenes
+
+    scene = scenes.yumi_bar()
+    node = scene.nearest_node(scene.positions.mean(axis=0))
+    first = control.Controller(scene)
+    second = control.Controller(scene)
+    with first:
+        first.set_target(node, scene.positions[node] + [0.0, 0.0, 0.01])
+        with pytest.raises(RuntimeError, match="already driven by a running InteractiveController"):
+            second.start()
+        for call in (lambda: scene.core.solve(scene.core.theta0), lambda: scene.core.sensitivity(),
+                     lambda: scene.core.set_state(scene.core.theta0, scene.positions),
+                     lambda: scene.core.stability_margin()):
+            with pytest.raises(RuntimeError, match="drives this scene from its thread"):
+                call()
+    # stopped: the scene is free again, for a new controller or for direct use
+    assert scene.core.solve(scene.core.theta).converged
+    with second:
+        second.set_target(node, scene.positions[node] + [0.0, 0.0, 0.01])
+        assert second.wait_settled(30.0)
+        assert second.state.status.name == "CONVERGED"

@@ -92,6 +92,7 @@ InteractiveController::~InteractiveController() { stop(); }
 void InteractiveController::start() {
   if (running_.load()) return;
   if (thread_.joinable()) thread_.join();
+  scene_->claim(this, "InteractiveController");
   stop_requested_ = false;
   running_ = true;
   // the state readers see until the thread's first sample: the scene as it is, at rest
@@ -127,6 +128,7 @@ void InteractiveController::stop() {
     } catch (const std::exception&) {  // cannot happen for a state the path converged to; never throw from here
     }
   }
+  scene_->release(this);
   running_ = false;
 }
 

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace pliant {
 namespace {
@@ -233,6 +234,28 @@ std::vector<Equilibrium> ShapeScene::find_equilibria(int modes, const std::vecto
       }
   }
   return found;
+}
+
+void ShapeScene::claim(const void* owner, const char* who) {
+  const void* expected = nullptr;
+  if (owner_.compare_exchange_strong(expected, owner)) {
+    owner_name_ = who;
+    return;
+  }
+  if (expected == owner) return;
+  throw std::runtime_error(std::string("ShapeScene: already driven by a running ") + owner_name_ +
+                           "; stop it before starting another (or give the new one scene.twin())");
+}
+
+void ShapeScene::release(const void* owner) noexcept {
+  const void* expected = owner;
+  owner_.compare_exchange_strong(expected, nullptr);
+}
+
+void ShapeScene::check_not_claimed(const char* call) const {
+  if (claimed())
+    throw std::runtime_error(std::string("ShapeScene.") + call + ": a running " + owner_name_ +
+                             " drives this scene from its thread; stop it first, or work on scene.twin()");
 }
 
 std::unique_ptr<ShapeScene> ShapeScene::twin() const {

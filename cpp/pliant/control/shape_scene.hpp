@@ -8,6 +8,7 @@
 #include <pliant/solvers/stability.hpp>
 #include <pliant/solvers/statics_solver.hpp>
 
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <string>
@@ -126,6 +127,16 @@ class ShapeScene {
   const NeoHookeanEnergy& elastic() const { return *elastic_; }
   const GravityEnergy& gravity_energy() const { return *gravity_energy_; }
 
+  /// A running controller drives the scene from its own thread; nothing else may use the scene
+  /// meanwhile (the solver's factorization and state are not shared). claim() by an owner that
+  /// is not the current one throws std::runtime_error; release() by the owner frees it.
+  void claim(const void* owner, const char* who);
+  void release(const void* owner) noexcept;
+  bool claimed() const noexcept { return owner_.load() != nullptr; }
+  /// Throws std::runtime_error naming `call` while a controller drives the scene: the guard of
+  /// the scene's Python entry points.
+  void check_not_claimed(const char* call) const;
+
  private:
   static constexpr int kMaxContinuationPieces = 16;
   // every exit from a probing call, normal or by exception, puts the scene back at (theta, x)
@@ -154,6 +165,8 @@ class ShapeScene {
   bool solved_ = false;
   long statics_solves_ = 0;
   StaticsSummary last_summary_;
+  std::atomic<const void*> owner_{nullptr};
+  std::string owner_name_;
 };
 
 }  // namespace pliant
