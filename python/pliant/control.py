@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import copy
 
+import threading
+
 import numpy as np
 
 from ._core import control as _ctl
@@ -88,6 +90,13 @@ def softest_frequency(margin: float) -> float:
 
 #: how far (rad) a robot may be from the scene's joints when streaming starts
 START_TOLERANCE = float(np.radians(1.0))
+
+
+def _point3(value, what: str) -> np.ndarray:
+    p = np.asarray(value, dtype=np.float64)
+    if p.size != 3:
+        raise ValueError(f"{what} must be 3 numbers [x, y, z] (m), got {np.asarray(value).tolist()!r}")
+    return p.reshape(3).copy()
 
 
 def start_mismatch(measured, published, joint_names, tolerance: float = START_TOLERANCE) -> str | None:
@@ -189,6 +198,8 @@ class Controller:
         opts.interrupt_after = float(interrupt_after)
         self._core = _ctl.InteractiveController(scene.core, extra, live_centerline, opts)
         self._targets: dict[int, np.ndarray] = {}
+        # targets may change from any thread: the mirror and the core change together
+        self._targets_lock = threading.Lock()
 
     def start(self) -> "Controller":
         self._core.start()
@@ -231,29 +242,37 @@ class Controller:
 
     def set_target(self, node: int, target) -> None:
         """Add or move the target of one node (m)."""
-        t = np.asarray(target, dtype=np.float64).reshape(3)
-        self._core.set_target(int(node), t)
-        self._targets[int(node)] = t.copy()
+        t = _point3(target, f"set_target: the target of node {node}")
+        with self._targets_lock:
+            self._core.set_target(int(node), t)
+            self._targets[int(node)] = t
 
     def set_targets(self, nodes, targets) -> None:
         """Replace all node targets: nodes (k,), targets (k, 3) m."""
         n = np.asarray(nodes, dtype=np.int64).reshape(-1)
-        t = np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 3)
-        self._core.set_targets(n, t)
-        self._targets = {int(i): p.copy() for i, p in zip(n, t)}
+        t = np.asarray(targets, dtype=np.float64)
+        if t.size != 3 * n.size:
+            raise ValueError(f"set_targets: {n.size} nodes need ({n.size}, 3) targets (m), got shape {t.shape}")
+        t = np.ascontiguousarray(t.reshape(-1, 3))
+        with self._targets_lock:
+            self._core.set_targets(n, t)
+            self._targets = {int(i): p.copy() for i, p in zip(n, t)}
 
     def remove_target(self, node: int) -> bool:
-        self._targets.pop(int(node), None)
-        return self._core.remove_target(int(node))
+        with self._targets_lock:
+            self._targets.pop(int(node), None)
+            return self._core.remove_target(int(node))
 
     def clear_targets(self) -> None:
-        self._core.clear_targets()
-        self._targets.clear()
+        with self._targets_lock:
+            self._core.clear_targets()
+            self._targets.clear()
 
     @property
     def targets(self) -> dict[int, np.ndarray]:
         """The node targets set through this controller: {node: (3,) target in m}."""
-        return {k: v.copy() for k, v in self._targets.items()}
+        with self._targets_lock:
+            return {k: v.copy() for k, v in self._targets.items()}
 
     def set_centerline(self, curve) -> None:
         """Set the centre-line curve ((p, 3) points, m); an empty array clears it."""
@@ -272,9 +291,10 @@ class Controller:
         nodes = np.fromiter((int(k) for k in targets), dtype=np.int64, count=len(targets))
         pts = np.array([np.asarray(targets[int(k)], dtype=np.float64).reshape(3) for k in nodes]).reshape(-1, 3)
         curve = np.zeros((0, 3)) if centerline is None else np.ascontiguousarray(centerline, dtype=np.float64).reshape(-1, 3)
-        self._core.restore(np.asarray(theta, dtype=np.float64).reshape(-1),
-                           np.ascontiguousarray(x, dtype=np.float64).reshape(-1), nodes, pts, curve)
-        self._targets = {int(k): p.copy() for k, p in zip(nodes, pts)}
+        with self._targets_lock:
+            self._core.restore(np.asarray(theta, dtype=np.float64).reshape(-1),
+                               np.ascontiguousarray(x, dtype=np.float64).reshape(-1), nodes, pts, curve)
+            self._targets = {int(k): p.copy() for k, p in zip(nodes, pts)}
 
     @property
     def state(self):

@@ -2,6 +2,7 @@
 and one line from the CLI, no traceback), and never a hang, a crash or a silent acceptance."""
 
 import os
+import threading
 import subprocess
 import sys
 import time
@@ -295,3 +296,34 @@ def test_a_scene_driven_by_a_controller_refuses_other_users():
         second.set_target(node, scene.positions[node] + [0.0, 0.0, 0.01])
         assert second.wait_settled(30.0)
         assert second.state.status.name == "CONVERGED"
+
+
+def test_controller_targets_can_be_read_while_another_thread_edits_them():
+    from pliant import control, scenes
+
+    scene = scenes.yumi_bar()
+    ctl = control.Controller(scene)  # not started: the bookkeeping alone is raced here
+    nodes = np.arange(0, 40)
+    stop = threading.Event()
+
+    def edit():
+        k = 0
+        while not stop.is_set():
+            ctl.set_target(int(nodes[k % 40]), scene.positions[nodes[k % 40]])
+            if k % 7 == 0:
+                ctl.remove_target(int(nodes[(k * 3) % 40]))
+            k += 1
+
+    writer = threading.Thread(target=edit)
+    writer.start()
+    try:
+        for _ in range(20000):  # was: "dictionary changed size during iteration" 1,277 times in 242k reads
+            for node, target in ctl.targets.items():
+                assert target.shape == (3,)
+    finally:
+        stop.set()
+        writer.join(10)
+    with pytest.raises(ValueError, match=r"set_target: the target of node 5 must be 3 numbers .*\[0.45, 0.0\]"):
+        ctl.set_target(5, [0.45, 0.0])
+    with pytest.raises(ValueError, match=r"set_targets: 2 nodes need \(2, 3\) targets"):
+        ctl.set_targets([1, 2], [[0.0, 0.0, 0.0]])
