@@ -89,7 +89,22 @@ void bind_control(nb::module_& m) {
            "options"_a = StaticsOptions{})
       .def("add_grip", PLIANT_GUARDED(add_grip), "name"_a, "link"_a, "nodes"_a,
            "Grip nodes (k,) with the link at theta0 (their rest positions are held there).")
-      .def("solve", PLIANT_GUARDED(solve), "theta"_a, "continuation"_a = true, nb::call_guard<nb::gil_scoped_release>(),
+      .def(
+          "solve",
+          [](ShapeScene& s, ConstRef<VecX> theta, bool continuation) {
+            s.check_not_claimed("solve");
+            // a configuration the robot cannot take has no meaning for the object it holds
+            if (theta.size() == s.robot().nq() && theta.allFinite()) {
+              const VecX lo = s.robot().lower_limits(), hi = s.robot().upper_limits();
+              const std::vector<std::string> names = s.robot().coordinate_names();
+              for (Index k = 0; k < theta.size(); ++k)
+                if (theta[k] < lo[k] - 1e-9 || theta[k] > hi[k] + 1e-9)
+                  throw_invalid("ShapeScene.solve: theta[", k, "] (", names[static_cast<size_t>(k)], ") = ", theta[k],
+                                " rad is outside its limits [", lo[k], ", ", hi[k], "]");
+            }
+            return s.solve(theta, continuation);
+          },
+          "theta"_a, "continuation"_a = true, nb::call_guard<nb::gil_scoped_release>(),
            "Statics at theta (rad), warm-started; continuation=True retries a failure in 2, 4, 8, 16 steps.\n"
            "Returns a StaticsSummary; failure keeps the previous state.")
       .def("solve_reference", PLIANT_GUARDED(solve_reference), nb::call_guard<nb::gil_scoped_release>())
@@ -97,10 +112,24 @@ void bind_control(nb::module_& m) {
           "set_state",
           [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x) {
             s.check_not_claimed("set_state");
+            const bool had_state = s.solved();
+            const VecX old_theta = s.theta(), old_x = s.positions();
             s.set_state(theta, flatten(x));
+            // a state to return to must be an equilibrium (one this scene or a copy of it reached);
+            // anything else would be marked solved with forces nobody balanced
+            const VecX g = s.problem().gradient(s.positions());
+            double worst = 0.0;
+            for (Index i = 0; i < g.size() / 3; ++i) worst = std::max(worst, g.segment<3>(3 * i).norm());
+            const double tolerance = s.statics_options().relative_tolerance * s.problem().reference_force();
+            if (worst > 10.0 * tolerance) {
+              if (had_state) s.set_state(old_theta, old_x);
+              throw_invalid("ShapeScene.set_state: the positions are not an equilibrium at theta (largest nodal "
+                            "force ", worst, " N, statics tolerance ", tolerance, " N); use solve(theta) to find one");
+            }
           },
           "theta"_a, "positions"_a,
-          "Return exactly to an equilibrium (theta, x) this scene reached before (no solve).")
+          "Return exactly to an equilibrium (theta, x) this scene reached before (no solve); positions\n"
+          "that are not an equilibrium at theta raise ValueError and leave the scene as it was.")
       .def_prop_ro("theta", &ShapeScene::theta)
       .def_prop_ro("theta0", &ShapeScene::theta0)
       .def_prop_ro("positions", [](const ShapeScene& s) { return to_positions(s.positions()); }, "(n, 3) m")

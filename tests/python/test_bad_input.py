@@ -327,3 +327,27 @@ def test_controller_targets_can_be_read_while_another_thread_edits_them():
         ctl.set_target(5, [0.45, 0.0])
     with pytest.raises(ValueError, match=r"set_targets: 2 nodes need \(2, 3\) targets"):
         ctl.set_targets([1, 2], [[0.0, 0.0, 0.0]])
+
+
+def test_set_state_takes_only_an_equilibrium_and_keeps_the_scene_otherwise():
+    from pliant import scenes
+
+    scene = scenes.yumi_bar()
+    theta, x = scene.core.theta.copy(), scene.positions.copy()
+    with pytest.raises(ValueError, match=r"not an equilibrium at theta \(largest nodal force 3\d\d\.?\d* N"):
+        scene.core.set_state(theta, x + 0.01)
+    np.testing.assert_array_equal(scene.positions, x)
+    assert scene.core.solved
+    scene.core.set_state(theta, x)  # an equilibrium it reached is taken back exactly
+
+
+def test_solve_refuses_a_configuration_outside_the_joint_limits():
+    from pliant import scenes
+
+    scene = scenes.yumi_bar()
+    x = scene.positions.copy()
+    theta = scene.core.theta.copy()
+    theta[3] = 10.0
+    with pytest.raises(ValueError, match=r"theta\[3\] \(yumi_joint_3_l\) = 10 rad is outside its limits"):
+        scene.core.solve(theta)
+    np.testing.assert_array_equal(scene.positions, x)
