@@ -516,7 +516,11 @@ def _grippers_closer(scene, shortening):
 def test_stability_barrier_gradient_matches_finite_differences():
     from pliant._core import control as core
 
-    scene = pliant.scenes.yumi_bar()
+    # differences of 1e-5 rad need equilibria far tighter than the default tolerance: a state that
+    # already meets it would not move at all for so small a step
+    tight = pliant.StaticsOptions()
+    tight.relative_tolerance = 1e-10
+    scene = pliant.scenes.yumi_bar(statics=tight)
     q = _grippers_closer(scene, 0.02)
     assert scene.core.solve(q).converged
     x0 = scene.positions.copy()

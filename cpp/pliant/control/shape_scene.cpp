@@ -90,8 +90,21 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta, bool continuation) {
 }
 
 StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
+  // First-order start x + (dx/dtheta) dtheta when the exact factorization at the current
+  // equilibrium is still held (the optimizers' Jacobians leave it there): one back-substitution
+  // that saves Newton about one iteration, i.e. one factorization, per solve.
+  VecX predicted;
+  if (solved_ && theta != theta_ && solver_->has_exact_factorization() && grips_.theta() == theta_ &&
+      solver_->positions() == x_) {
+    predicted = x_ + solver_->solve_with_hessian(grips_.force_theta_jacobian() * (theta - theta_)).col(0);
+    if (!predicted.allFinite() || !problem_->is_admissible(predicted, nullptr)) predicted.resize(0);
+  }
   grips_.set_theta(theta);
-  StaticsSummary s = solver_->solve();
+  StaticsSummary s = predicted.size() > 0 ? solver_->solve(as_positions(predicted)) : solver_->solve();
+  if (!s.converged() && predicted.size() > 0 && s.status != StaticsStatus::INTERRUPTED) {
+    solver_->set_positions(as_positions(x_));  // the prediction misled Newton: start where we are
+    s = solver_->solve();
+  }
   ++statics_solves_;
   if (s.converged()) {
     theta_ = theta;

@@ -140,7 +140,11 @@ TEST(ReducedProblem, BoundsStayWithinTheJointLimits) {
 }
 
 TEST(StabilityBarrier, ReducedGradientMatchesCentralDifferences) {
-  auto scene = bar_scene();
+  // differences of 1e-5 rad need equilibria far tighter than the default tolerance: a state that
+  // already meets it would not move at all for so small a step
+  StaticsOptions tight;
+  tight.relative_tolerance = 1e-10;
+  auto scene = bar_scene(1.0, true, tight);
   ASSERT_TRUE(scene->solve(kBent).converged());
   const double margin = scene->stability_margin();
   ASSERT_GT(margin, 0.0);

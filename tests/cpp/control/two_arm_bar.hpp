@@ -33,10 +33,12 @@ inline std::string two_arms(double lift_limit, bool wrists) {
 }
 
 /// The two arms holding a 30 x 300 x 30 mm bar over its last 2 cm at each end, solved at theta = 0.
-inline std::shared_ptr<ShapeScene> bar_scene(double lift_limit = 1.0, bool wrists = true) {
+inline std::shared_ptr<ShapeScene> bar_scene(double lift_limit = 1.0, bool wrists = true,
+                                             const StaticsOptions& statics = {}) {
   auto robot = std::make_shared<const RobotModel>(load_urdf_string(two_arms(lift_limit, wrists)));
   auto mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.03, 0.3, 0.03), {2, 15, 2}, Vec3(0.3, 0.0, 0.3)));
-  auto scene = std::make_shared<ShapeScene>(robot, mesh, Material{}, Vec3(0, 0, -9.81), 3e4, VecX::Zero(robot->nq()));
+  auto scene =
+      std::make_shared<ShapeScene>(robot, mesh, Material{}, Vec3(0, 0, -9.81), 3e4, VecX::Zero(robot->nq()), statics);
   std::vector<Index> left, right;
   for (Index i = 0; i < mesh->num_nodes(); ++i) {
     const double y = mesh->rest_positions()(i, 1);
