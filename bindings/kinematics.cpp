@@ -15,12 +15,6 @@ using Mat4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
 
 Mat4 to_matrix(const Eigen::Isometry3d& T) { return T.matrix(); }
 
-Eigen::Isometry3d from_matrix(ConstRef<Eigen::Matrix4d> M) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = M.topLeftCorner<3, 3>();
-  T.translation() = M.topRightCorner<3, 1>();
-  return T;
-}
 
 // (n_links, 4, 4) poses as a flat (n_links * 4, 4) row-major array; the Python layer reshapes.
 Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor> stacked_poses(const RobotData& d) {
@@ -54,7 +48,8 @@ void bind_kinematics(nb::module_& m) {
   nb::class_<Link>(m, "Link")
       .def_ro("name", &Link::name)
       .def_ro("parent_joint", &Link::parent_joint)
-      .def_ro("visuals", &Link::visuals);
+      .def_ro("visuals", &Link::visuals)
+      .def_ro("collisions", &Link::collisions, "collision geometry as the URDF gives it (VisualShape records)");
 
   nb::class_<Joint>(m, "Joint")
       .def_ro("name", &Joint::name)
@@ -121,7 +116,7 @@ void bind_kinematics(nb::module_& m) {
       "frame_jacobian",
       [](const RobotModel& model, const RobotData& data, int link, ConstRef<Eigen::Matrix4d> offset) {
         Mat6X J(6, model.nq());
-        frame_jacobian(model, data, link, from_matrix(offset), J);
+        frame_jacobian(model, data, link, rigid_transform(offset, "frame_jacobian: offset"), J);
         return J;
       },
       "model"_a, "data"_a, "link"_a, "offset"_a,
@@ -134,6 +129,64 @@ void bind_kinematics(nb::module_& m) {
         return J;
       },
       "model"_a, "data"_a, "link"_a, "The same for the link frame itself.");
+
+  // The public Robot's calls: q in, FK only when q changed (update_forward_kinematics), one
+  // crossing of the boundary per call, because Python call overhead is most of their cost.
+  m.def("update_forward_kinematics", &update_forward_kinematics, "model"_a, "data"_a, "q"_a,
+        "forward_kinematics unless data already holds the FK of exactly this q.");
+  // Results go into arrays the caller made with numpy: creating a numpy array from C++ costs
+  // about 0.8 us, several times the kernels themselves.
+  m.def(
+      "link_poses_into",
+      [](const RobotModel& model, RobotData& data, ConstRef<VecX> q,
+         nb::ndarray<double, nb::ndim<3>, nb::c_contig, nb::device::cpu> out) {
+        if (out.shape(0) != static_cast<size_t>(model.num_links()) || out.shape(1) != 4 || out.shape(2) != 4)
+          throw_invalid("link_poses_into: out must have shape (", model.num_links(), ", 4, 4)");
+        update_forward_kinematics(model, data, q);
+        for (size_t i = 0; i < data.link_poses.size(); ++i)
+          Eigen::Map<Mat4>(out.data() + 16 * i) = data.link_poses[i].matrix();
+      },
+      "model"_a, "data"_a, "q"_a, "out"_a.noconvert(), "World poses of all links at q into out (n_links, 4, 4).");
+  using JacobianOut = nb::ndarray<double, nb::shape<6, -1>, nb::f_contig, nb::device::cpu>;
+  auto jacobian_out = [](const RobotModel& model, JacobianOut& out) {
+    if (out.shape(1) != static_cast<size_t>(model.nq()))
+      throw_invalid("frame_jacobian_into: out must have shape (6, ", model.nq(), ")");
+    return Eigen::Map<Mat6X>(out.data(), 6, model.nq());
+  };
+  m.def(
+      "frame_jacobian_into",
+      [jacobian_out](const RobotModel& model, RobotData& data, ConstRef<VecX> q, int link, JacobianOut out) {
+        update_forward_kinematics(model, data, q);
+        frame_jacobian(model, data, link, Eigen::Isometry3d::Identity(), jacobian_out(model, out));
+      },
+      "model"_a, "data"_a, "q"_a, "link"_a, "out"_a.noconvert(), "frame_jacobian of the link frame at q into out (6, nq), Fortran order.");
+  m.def(
+      "frame_jacobian_into",
+      [jacobian_out](const RobotModel& model, RobotData& data, ConstRef<VecX> q, int link, JacobianOut out,
+                     ConstRef<Eigen::Matrix4d> offset) {
+        update_forward_kinematics(model, data, q);
+        frame_jacobian(model, data, link, rigid_transform(offset, "frame_jacobian: offset"), jacobian_out(model, out));
+      },
+      "model"_a, "data"_a, "q"_a, "link"_a, "out"_a.noconvert(), "offset"_a,
+      "frame_jacobian of a frame attached to the link at q into out (6, nq), Fortran order.");
+  m.def(
+      "point_jacobian_at",
+      [](const RobotModel& model, RobotData& data, ConstRef<VecX> q, int link, const Vec3& p) {
+        update_forward_kinematics(model, data, q);
+        Mat3X J(3, model.nq());
+        point_jacobian(model, data, link, p, J);
+        return J;
+      },
+      "model"_a, "data"_a, "q"_a, "link"_a, "point"_a, "point_jacobian at q.");
+  m.def(
+      "points_jacobian_at",
+      [](const RobotModel& model, RobotData& data, ConstRef<VecX> q, int link, ConstRef<MatX3> pts) {
+        update_forward_kinematics(model, data, q);
+        MatX J(3 * pts.rows(), model.nq());
+        points_jacobian(model, data, link, pts, J);
+        return J;
+      },
+      "model"_a, "data"_a, "q"_a, "link"_a, "points"_a, "points_jacobian at q.");
 
   // Timing loop in C++ for `pliant bench kinematics` (Python call overhead would dominate).
   m.def(

@@ -129,6 +129,7 @@ KINEMATICS_COLUMNS = [
     ("implementation", "implementation", "{}"),
     ("fk_us", "FK us", "{:.2f}"),
     ("fk_frames_us", "FK + 2 frame J us", "{:.2f}"),
+    ("fk_frames_cpu_us", "(CPU us)", "{:.2f}"),
     ("points_jacobian_us", "100-point J us", "{:.2f}"),
     ("ratio_vs_pinocchio", "time / Pinocchio", "{}"),
     ("fk_max_difference", "FK max |diff|", "{}"),
@@ -152,57 +153,88 @@ def run_kinematics(repeats: int) -> list[dict]:
              "fk_max_difference": ""}]
 
     data = kin.RobotData(yumi.model)
+    # every call gets the other of two configurations, so that the Robot's FK cache (per q) never
+    # spares an FK: each row times one FK and two frame Jacobians
+    two_q = [q, q + 1e-3]
+    turn = [0]
+
+    def next_q():
+        turn[0] ^= 1
+        return two_q[turn[0]]
 
     def ours():
-        kin.forward_kinematics(yumi.model, data, q)
+        qi = next_q()
+        kin.forward_kinematics(yumi.model, data, qi)
         for link in links:
             kin.frame_jacobian(yumi.model, data, link)
 
-    t_ours = _median_call_us(ours, n // 4)
-    rows.append({"case": "yumi 14 dof", "implementation": "pliant (Python calls)", "fk_us": float("nan"),
-                 "fk_frames_us": t_ours, "points_jacobian_us": float("nan"), "ratio_vs_pinocchio": "",
-                 "fk_max_difference": ""})
+    grasp = list(yumi.GRASP_LINKS.values())
+
+    def public():
+        # what a user writes: the public Robot, q in every call (FK runs once per new q)
+        qi = next_q()
+        yumi.forward_kinematics(qi)
+        for name in grasp:
+            yumi.frame_jacobian(qi, name)
+
+    fns = {"ours": ours, "public": public}
     try:
         import pinocchio as pin
     except ImportError:
-        rows[-1]["ratio_vs_pinocchio"] = "pinocchio not installed (pip install pin)"
+        pin = None
+    if pin is not None:
+        model = pin.buildModelFromUrdf(yumi.source)
+        pdata = model.createData()
+        names = [model.names[i] for i in range(1, model.njoints)]
+        if names != yumi.joint_names:
+            raise RuntimeError(f"Pinocchio orders the joints differently: {names}")
+        frames = [model.getFrameId(n) for n in yumi.GRASP_LINKS.values()]
+
+        def theirs():
+            pin.computeJointJacobians(model, pdata, next_q())
+            pin.updateFramePlacements(model, pdata)
+            for f in frames:
+                pin.getFrameJacobian(model, pdata, f, pin.LOCAL_WORLD_ALIGNED)
+
+        fns["pinocchio"] = theirs
+    times = _median_call_us(fns, n // 4)
+    for key, label in (("ours", "pliant (private _core calls)"), ("public", "pliant Robot API (public)")):
+        wall, cpu = times[key]
+        rows.append({"case": "yumi 14 dof", "implementation": label, "fk_us": float("nan"), "fk_frames_us": wall,
+                     "fk_frames_cpu_us": cpu, "points_jacobian_us": float("nan"),
+                     "ratio_vs_pinocchio": "pinocchio not installed (pip install pin)" if pin is None else
+                     f"{wall / times['pinocchio'][0]:.2f}", "fk_max_difference": ""})
+    if pin is None:
         return rows
-    model = pin.buildModelFromUrdf(yumi.source)
-    pdata = model.createData()
-    names = [model.names[i] for i in range(1, model.njoints)]
-    if names != yumi.joint_names:
-        raise RuntimeError(f"Pinocchio orders the joints differently: {names}")
-    frames = [model.getFrameId(n) for n in yumi.GRASP_LINKS.values()]
-
-    def theirs():
-        pin.computeJointJacobians(model, pdata, q)
-        pin.updateFramePlacements(model, pdata)
-        for f in frames:
-            pin.getFrameJacobian(model, pdata, f, pin.LOCAL_WORLD_ALIGNED)
-
-    t_pin = _median_call_us(theirs, n // 4)
     pin.forwardKinematics(model, pdata, q)
     pin.updateFramePlacements(model, pdata)
     ours_T = yumi.forward_kinematics(q)
     diff = max(np.abs(pdata.oMf[model.getFrameId(name)].homogeneous - ours_T[i]).max()
                for i, name in enumerate(yumi.link_names))
-    rows[-1]["ratio_vs_pinocchio"] = f"{t_ours / t_pin:.2f}"
+    t_pin, cpu_pin = times["pinocchio"]
     rows.append({"case": "yumi 14 dof", "implementation": f"pinocchio {pin.__version__} (Python calls)",
-                 "fk_us": float("nan"), "fk_frames_us": t_pin, "points_jacobian_us": float("nan"),
+                 "fk_us": float("nan"), "fk_frames_us": t_pin, "fk_frames_cpu_us": cpu_pin, "points_jacobian_us": float("nan"),
                  "ratio_vs_pinocchio": "1.00", "fk_max_difference": f"{diff:.1e}"})
     return rows
 
 
-def _median_call_us(fn, n: int) -> float:
-    for _ in range(100):
-        fn()
-    times = []
-    for _ in range(9):
-        t0 = time.perf_counter()
-        for _ in range(n):
+def _median_call_us(fns: dict, n: int) -> dict:
+    """Per function, the median over 9 rounds of the wall and the CPU microseconds per call. The
+    functions take turns within each round, so that load from other processes on a shared
+    machine falls on all of them alike; the CPU time shows when a wall time was inflated."""
+    for fn in fns.values():
+        for _ in range(100):
             fn()
-        times.append((time.perf_counter() - t0) / n * 1e6)
-    return statistics.median(times)
+    wall: dict = {k: [] for k in fns}
+    cpu: dict = {k: [] for k in fns}
+    for _ in range(9):
+        for k, fn in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            for _ in range(n):
+                fn()
+            wall[k].append((time.perf_counter() - t0) / n * 1e6)
+            cpu[k].append((time.process_time() - c0) / n * 1e6)
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
 
 
 def print_table(rows: list[dict], columns=COLUMNS) -> None:

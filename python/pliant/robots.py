@@ -72,6 +72,10 @@ class Robot:
         self.source = source
         self._data = _kin.RobotData(model)
         self._link_index = {name: i for i, name in enumerate(model.link_names())}
+        # names and indices both map to the index: one dict lookup on the hot paths
+        self._link_lookup = {**self._link_index, **{i: i for i in range(model.num_links)}}
+        self._poses_shape = (model.num_links, 4, 4)
+        self._jacobian_shape = (6, model.nq)
 
     # --- construction -------------------------------------------------------------------------
     @classmethod
@@ -116,6 +120,9 @@ class Robot:
         return self.model.velocity_limits()
 
     def link_index(self, link: str | int) -> int:
+        index = self._link_index.get(link) if isinstance(link, str) else None
+        if index is not None:
+            return index
         if isinstance(link, (int, np.integer)):
             if not 0 <= int(link) < self.model.num_links:
                 raise IndexError(f"link index {link} outside [0, {self.model.num_links})")
@@ -142,12 +149,26 @@ class Robot:
         return q
 
     def _fk(self, q) -> None:
-        _kin.forward_kinematics(self.model, self._data, self._check_q(q))
+        self._call(_kin.update_forward_kinematics, q)
+
+    def _call(self, kernel, q, *args):
+        """``kernel(model, data, q, *args)``: FK runs in C++ only when q changed since the last
+        call, so FK and several Jacobians at one q cost one FK. On bad q, the message from
+        :meth:`_check_q` (it names the joints) instead of the kernel's."""
+        try:
+            return kernel(self.model, self._data, q, *args)
+        except (ValueError, TypeError):
+            q = self._check_q(q)
+            return kernel(self.model, self._data, q, *args)
 
     def forward_kinematics(self, q) -> np.ndarray:
         """World transforms of all links at q: (n_links, 4, 4) in :attr:`link_names` order."""
-        self._fk(q)
-        return self._data.link_poses().reshape(-1, 4, 4)
+        out = np.empty(self._poses_shape)
+        try:
+            _kin.link_poses_into(self.model, self._data, q, out)
+        except (ValueError, TypeError):
+            self._call(_kin.link_poses_into, q, out)
+        return out
 
     def link_pose(self, q, link: str | int) -> np.ndarray:
         """(4, 4) world pose of one link at q."""
@@ -155,21 +176,28 @@ class Robot:
 
     def point_jacobian(self, q, link: str | int, point=(0.0, 0.0, 0.0)) -> np.ndarray:
         """(3, nq) Jacobian of a point given in the link frame (m)."""
-        self._fk(q)
-        return _kin.point_jacobian(self.model, self._data, self.link_index(link), np.asarray(point, dtype=np.float64))
+        return self._call(_kin.point_jacobian_at, q, self.link_index(link), np.asarray(point, dtype=np.float64))
 
     def points_jacobian(self, q, link: str | int, points) -> np.ndarray:
         """(3k, nq) Jacobian of k points (k, 3) fixed in a link (link frame, m); rows 3i..3i+2 are point i."""
-        self._fk(q)
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        return _kin.points_jacobian(self.model, self._data, self.link_index(link), pts)
+        return self._call(_kin.points_jacobian_at, q, self.link_index(link), pts)
 
     def frame_jacobian(self, q, link: str | int, offset=None) -> np.ndarray:
-        """(6, nq) Jacobian of a frame attached to a link (``offset`` (4, 4) in the link frame)."""
-        self._fk(q)
+        """(6, nq) Jacobian of a frame attached to a link (``offset`` (4, 4) rigid transform in
+        the link frame; a scaled, sheared or non-finite one is a ValueError)."""
+        out = np.empty(self._jacobian_shape, order="F")
+        index = self._link_lookup.get(link) if isinstance(link, (str, int)) else None
+        if index is None:
+            index = self.link_index(link)
         if offset is None:
-            return _kin.frame_jacobian(self.model, self._data, self.link_index(link))
-        return _kin.frame_jacobian(self.model, self._data, self.link_index(link), np.asarray(offset, dtype=np.float64))
+            try:
+                _kin.frame_jacobian_into(self.model, self._data, q, index, out)
+            except (ValueError, TypeError):
+                self._call(_kin.frame_jacobian_into, q, index, out)
+        else:
+            self._call(_kin.frame_jacobian_into, q, index, out, np.asarray(offset, dtype=np.float64))
+        return out
 
     # --- collisions ---------------------------------------------------------------------------
     def _need_collision(self) -> CollisionModel:
@@ -221,6 +249,9 @@ class Robot:
         the link origin only. Errors are in m (position) and rad times ``orientation_weight``
         (orientation). Returns the best configuration found and whether it met ``tolerance``.
         """
+        targets = {link: _check_ik_target(link, target) for link, target in targets.items()}
+        for link in targets:
+            self.link_index(link)
         q = self.clamp(self.configurations.get("home", np.zeros(self.nq)) if q0 is None else q0)
         lo, hi = self.lower_limits, self.upper_limits
         damping = 1e-3
@@ -232,7 +263,6 @@ class Robot:
             for link, target in targets.items():
                 idx = self.link_index(link)
                 T = poses[idx]
-                target = np.asarray(target, dtype=np.float64)
                 J = self.frame_jacobian(q, idx)
                 if target.shape == (3,):
                     e = target - T[:3, 3]
@@ -265,6 +295,23 @@ class Robot:
     def __repr__(self) -> str:
         spheres = f", {self.collision.num_spheres} collision spheres" if self.collision is not None else ""
         return f"Robot({self.model.name!r}, {self.nq} joints, {self.model.num_links} links{spheres})"
+
+
+def _check_ik_target(link, target) -> np.ndarray:
+    """An IK target as a finite (3,) position or a (4, 4) rigid pose, else a ValueError naming the link
+    (a NaN target would otherwise compare as met: ``max(0.0, nan)`` is 0.0)."""
+    t = np.asarray(target, dtype=np.float64)
+    if t.shape not in ((3,), (4, 4)):
+        raise ValueError(f"IK target for {link!r} must be a (3,) position or a (4, 4) pose, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"IK target for {link!r} contains NaN or infinity: {t.tolist()}")
+    if t.shape == (4, 4):
+        R = t[:3, :3]
+        if not np.allclose(t[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) \
+                or np.linalg.det(R) < 0.0:
+            raise ValueError(f"IK target for {link!r} is not a rigid transform (rotation block not orthonormal "
+                             "with det +1, or last row not (0, 0, 0, 1))")
+    return t
 
 
 def _rotation_log(R: np.ndarray) -> np.ndarray:

@@ -1,9 +1,9 @@
 #include "collision_model.hpp"
 
 #include <pliant/common/errors.hpp>
+#include <pliant/common/text_file.hpp>
 
 #include <cmath>
-#include <fstream>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -88,11 +88,7 @@ CollisionModel CollisionModel::from_string(const RobotModel& model, const std::s
 }
 
 CollisionModel CollisionModel::from_file(const RobotModel& model, const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw_invalid("cannot read collision sphere file '", path, "'");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return from_string(model, ss.str(), path);
+  return from_string(model, read_text_file(path, "collision sphere file"), path);
 }
 
 void CollisionModel::centers(const RobotData& data, Eigen::Ref<MatX3> out) const {

@@ -2,6 +2,8 @@
 
 #include <pliant/common/errors.hpp>
 
+#include <algorithm>
+
 namespace pliant {
 
 const char* to_string(JointType t) {
@@ -34,16 +36,42 @@ RobotModel::RobotModel(std::string name, std::vector<Link> links, std::vector<Jo
       coordinate_joints_.push_back(static_cast<int>(j));
     }
   }
-  for (Joint& jt : joints_) {
+  // a mimic may follow another mimic: follow the chain to its coordinate joint, whatever the
+  // document order, composing value = multiplier * source + offset along the way
+  std::vector<double> multiplier(joints_.size()), offset(joints_.size());
+  for (size_t j = 0; j < joints_.size(); ++j) {
+    Joint& jt = joints_[j];
     if (!jt.is_mimic || jt.type == JointType::FIXED) continue;
-    const Joint* src = nullptr;
-    for (const Joint& other : joints_)
-      if (other.name == jt.mimic_of) src = &other;
-    if (src == nullptr) throw_invalid("joint '", jt.name, "' mimics unknown joint '", jt.mimic_of, "'");
-    if (src->q_index < 0)
-      throw_invalid("joint '", jt.name, "' mimics '", jt.mimic_of, "', which is not an independent movable joint");
-    jt.q_index = src->q_index;
+    double m = 1.0, o = 0.0;
+    std::vector<std::string> chain;
+    const Joint* at = &jt;
+    while (at->is_mimic) {
+      if (std::find(chain.begin(), chain.end(), at->name) != chain.end()) {
+        std::string list;
+        for (const auto& n : chain) list += n + " -> ";
+        throw_invalid("mimic joints form a cycle: ", list, at->name);
+      }
+      chain.push_back(at->name);
+      // value(at) = at.multiplier * value(source) + at.offset
+      o += m * at->offset;
+      m *= at->multiplier;
+      const Joint* src = nullptr;
+      for (const Joint& other : joints_)
+        if (other.name == at->mimic_of) src = &other;
+      if (src == nullptr) throw_invalid("joint '", at->name, "' mimics unknown joint '", at->mimic_of, "'");
+      if (src->type == JointType::FIXED)
+        throw_invalid("joint '", at->name, "' mimics '", at->mimic_of, "', which is a fixed joint");
+      at = src;
+    }
+    multiplier[j] = m;
+    offset[j] = o;
+    jt.q_index = at->q_index;
   }
+  for (size_t j = 0; j < joints_.size(); ++j)
+    if (joints_[j].is_mimic && joints_[j].type != JointType::FIXED) {
+      joints_[j].multiplier = multiplier[j];
+      joints_[j].offset = offset[j];
+    }
   // support chains, walking joints in topological order
   support_.assign(links_.size(), {});
   for (size_t j = 0; j < joints_.size(); ++j) {

@@ -29,6 +29,9 @@ struct Link {
   std::string name;
   int parent_joint = -1;  ///< index into joints(), -1 for the root
   std::vector<VisualShape> visuals;
+  /// the link's collision geometry as the URDF gives it (same description as a visual; the
+  /// colour is unused). Sphere fitting reads it; the collision checks use spheres.
+  std::vector<VisualShape> collisions;
 };
 
 struct Joint {
@@ -39,10 +42,12 @@ struct Joint {
   Eigen::Isometry3d origin = Eigen::Isometry3d::Identity();  ///< joint frame in the parent link frame at q = 0
   Vec3 axis = Vec3::UnitZ();  ///< unit axis in the joint frame
   int q_index = -1;           ///< coordinate driving the joint; -1 for fixed joints
-  double multiplier = 1.0;    ///< joint value = multiplier * q[q_index] + offset (mimic joints)
+  /// joint value = multiplier * q[q_index] + offset (mimic joints). Built from the URDF's
+  /// multiplier and offset; for a mimic of a mimic, composed down to the coordinate joint.
+  double multiplier = 1.0;
   double offset = 0.0;
   bool is_mimic = false;
-  std::string mimic_of;       ///< the coordinate joint a mimic joint follows
+  std::string mimic_of;       ///< the joint a mimic joint follows, as the URDF names it (may be a mimic)
   double lower = -1e300, upper = 1e300;  ///< position limits (rad or m); +-1e300 when unbounded
   double velocity_limit = 0.0;           ///< rad/s or m/s, 0 when the URDF gives none
   double effort_limit = 0.0;

@@ -1,18 +1,17 @@
 #include "urdf_loader.hpp"
 
 #include <pliant/common/errors.hpp>
+#include <pliant/common/text_file.hpp>
 
 #include <console_bridge/console.h>
 #include <tinyxml.h>
 #include <urdf_parser/urdf_parser.h>
 
 #include <algorithm>
-#include <fstream>
 #include <functional>
 #include <map>
 #include <mutex>
 #include <set>
-#include <sstream>
 
 namespace pliant {
 namespace {
@@ -48,12 +47,16 @@ std::map<std::string, int> check_xml(const std::string& xml, const std::string& 
   if (robot == nullptr || std::string(robot->Value()) != "robot")
     throw_invalid(source, ": the root element must be <robot>");
   std::set<std::string> link_names;
+  std::vector<std::string> link_order;
   for (const TiXmlElement* l = robot->FirstChildElement("link"); l; l = l->NextSiblingElement("link")) {
     const std::string name = attr(l, "name");
     if (name.empty()) throw_invalid(source, ":", l->Row(), ": <link> without a name");
     if (!link_names.insert(name).second) throw_invalid(source, ":", l->Row(), ": link '", name, "' is defined twice");
+    link_order.push_back(name);
   }
+  if (link_names.empty()) throw_invalid(source, ": <robot> has no <link>: a robot needs at least one link");
   std::map<std::string, std::string> parent_of;
+  std::map<std::string, std::vector<std::string>> children_of;
   for (const TiXmlElement* j = robot->FirstChildElement("joint"); j; j = j->NextSiblingElement("joint")) {
     const std::string name = attr(j, "name");
     const std::string type = attr(j, "type");
@@ -75,12 +78,11 @@ std::map<std::string, int> check_xml(const std::string& xml, const std::string& 
       throw_invalid(source, ":", row, ": link '", c, "' is the child of two joints ('", parent_of[c], "' and '", name,
                     "'): a kinematic tree allows one parent");
     parent_of[c] = name;
+    children_of[p].push_back(c);
     order.emplace(name, static_cast<int>(order.size()));
-    if (type == "revolute" || type == "prismatic") {
-      const TiXmlElement* limit = j->FirstChildElement("limit");
-      if (limit == nullptr || limit->Attribute("lower") == nullptr || limit->Attribute("upper") == nullptr)
-        throw_invalid(source, ":", row, ": ", type, " joint '", name, "' needs <limit lower=... upper=...>");
-    }
+    // the URDF spec requires <limit> here but defaults its lower and upper to 0
+    if ((type == "revolute" || type == "prismatic") && j->FirstChildElement("limit") == nullptr)
+      throw_invalid(source, ":", row, ": ", type, " joint '", name, "' needs <limit> (the URDF spec requires it; its lower and upper default to 0)");
   }
   // exactly one root, and every link reachable from it (otherwise there is a cycle)
   std::vector<std::string> roots;
@@ -91,6 +93,22 @@ std::map<std::string, int> check_xml(const std::string& xml, const std::string& 
     std::string list;
     for (const auto& r : roots) list += (list.empty() ? "" : ", ") + r;
     throw_invalid(source, ": ", roots.size(), " root links (", list, "); a robot needs exactly one");
+  }
+  // one root and one parent per link still allows a cycle apart from the root's tree
+  std::set<std::string> reached{roots[0]};
+  std::vector<std::string> stack{roots[0]};
+  while (!stack.empty()) {
+    const std::string l = stack.back();
+    stack.pop_back();
+    for (const auto& c : children_of[l])
+      if (reached.insert(c).second) stack.push_back(c);
+  }
+  if (reached.size() != link_names.size()) {
+    std::string list;
+    for (const auto& l : link_order)
+      if (!reached.count(l)) list += (list.empty() ? "" : ", ") + l;
+    throw_invalid(source, ": links ", list, " are not connected to the root link '", roots[0],
+                  "': their joints form a cycle");
   }
   return order;
 }
@@ -104,11 +122,9 @@ Eigen::Isometry3d to_isometry(const urdf::Pose& p) {
   return T;
 }
 
-VisualShape to_visual(const urdf::Visual& v) {
+VisualShape to_shape(const urdf::Pose& origin, const urdf::Geometry* g) {
   VisualShape s;
-  s.origin = to_isometry(v.origin);
-  if (v.material) s.rgba = Eigen::Vector4d(v.material->color.r, v.material->color.g, v.material->color.b, v.material->color.a);
-  const urdf::Geometry* g = v.geometry.get();
+  s.origin = to_isometry(origin);
   switch (g->type) {
     case urdf::Geometry::BOX: {
       const auto* b = static_cast<const urdf::Box*>(g);
@@ -136,6 +152,12 @@ VisualShape to_visual(const urdf::Visual& v) {
       break;
     }
   }
+  return s;
+}
+
+VisualShape to_visual(const urdf::Visual& v) {
+  VisualShape s = to_shape(v.origin, v.geometry.get());
+  if (v.material) s.rgba = Eigen::Vector4d(v.material->color.r, v.material->color.g, v.material->color.b, v.material->color.a);
   return s;
 }
 
@@ -169,6 +191,8 @@ RobotModel load_urdf_string(const std::string& xml, const std::string& source) {
     link.parent_joint = parent_joint;
     for (const auto& v : l->visual_array)
       if (v && v->geometry) link.visuals.push_back(to_visual(*v));
+    for (const auto& c : l->collision_array)
+      if (c && c->geometry) link.collisions.push_back(to_shape(c->origin, c->geometry.get()));
     links.push_back(link);
     std::vector<urdf::JointSharedPtr> children(l->child_joints.begin(), l->child_joints.end());
     std::sort(children.begin(), children.end(),
@@ -216,12 +240,6 @@ RobotModel load_urdf_string(const std::string& xml, const std::string& source) {
   return RobotModel(urdf->getName(), std::move(links), std::move(joints));
 }
 
-RobotModel load_urdf_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw_invalid("cannot read URDF file '", path, "'");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return load_urdf_string(ss.str(), path);
-}
+RobotModel load_urdf_file(const std::string& path) { return load_urdf_string(read_text_file(path, "URDF file"), path); }
 
 }  // namespace pliant

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <random>
 
 namespace pliant {
@@ -139,6 +141,81 @@ TEST(Kinematics, RejectsBadConfigurations) {
   EXPECT_THROW(forward_kinematics(m, d, q), std::invalid_argument);
   Mat3X J(3, m.nq());
   EXPECT_THROW(point_jacobian(m, d, 99, Vec3::Zero(), J), std::out_of_range);
+}
+
+void expect_invalid(const std::function<void()>& call, const std::string& fragment) {
+  try {
+    call();
+    FAIL() << "expected an error containing '" << fragment << "'";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+  }
+}
+
+TEST(Kinematics, RejectsNonFinitePointsAndOffsets) {
+  const RobotModel m = load_urdf_string(kTestRobot);
+  RobotData d(m);
+  Mat3X J3(3, m.nq());
+  Mat6X J6(6, m.nq());
+  expect_invalid([&] { point_jacobian(m, d, 1, Vec3::Zero(), J3); }, "call forward_kinematics first");
+  forward_kinematics(m, d, VecX::Zero(m.nq()));
+  const Vec3 nan_point(0.0, std::nan(""), 0.0);
+  expect_invalid([&] { point_jacobian(m, d, 1, nan_point, J3); }, "point contains NaN");
+  MatX3 pts = MatX3::Zero(2, 3);
+  pts(1, 2) = std::numeric_limits<double>::infinity();
+  MatX Jp(6, m.nq());
+  expect_invalid([&] { points_jacobian(m, d, 1, pts, Jp); }, "points contain NaN");
+  Eigen::Isometry3d offset = Eigen::Isometry3d::Identity();
+  offset.translation() = nan_point;
+  expect_invalid([&] { frame_jacobian(m, d, 1, offset, J6); }, "offset contains NaN");
+}
+
+TEST(Kinematics, RigidTransformRefusesScaledShearedAndBadRows) {
+  Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
+  M.topRightCorner<3, 1>() << 0.1, 0.2, 0.3;
+  EXPECT_LT((rigid_transform(M, "offset").matrix() - M).norm(), 1e-15);
+  Eigen::Matrix4d scaled = M;
+  scaled.topLeftCorner<3, 3>() *= 2.0;
+  expect_invalid([&] { rigid_transform(scaled, "offset"); }, "offset: the rotation part of the 4x4 transform is not a rotation");
+  Eigen::Matrix4d mirrored = M;
+  mirrored(0, 0) = -1.0;
+  expect_invalid([&] { rigid_transform(mirrored, "offset"); }, "not a rotation");
+  Eigen::Matrix4d projective = M;
+  projective(3, 0) = 0.5;
+  expect_invalid([&] { rigid_transform(projective, "offset"); }, "last row");
+  Eigen::Matrix4d nan = M;
+  nan(1, 1) = std::nan("");
+  expect_invalid([&] { rigid_transform(nan, "offset"); }, "NaN");
+}
+
+TEST(Kinematics, DataOfAnotherModelIsRefused) {
+  const RobotModel m = load_urdf_string(kTestRobot);
+  const RobotModel small = load_urdf_string(R"(<robot name="one"><link name="base"/><link name="a"/>
+    <joint name="j" type="continuous"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/></joint></robot>)");
+  RobotData other(small);
+  expect_invalid([&] { forward_kinematics(m, other, VecX::Zero(m.nq())); }, "RobotData was made for another model");
+  forward_kinematics(small, other, VecX::Zero(1));
+  Mat3X J(3, m.nq());
+  expect_invalid([&] { point_jacobian(m, other, 1, Vec3::Zero(), J); }, "another model");
+}
+
+TEST(Kinematics, UpdateRunsForwardKinematicsOnlyWhenQChanges) {
+  const RobotModel m = load_urdf_string(kTestRobot);
+  RobotData d(m);
+  VecX q(m.nq());
+  q << 0.3, -0.4, 0.2, 0.1;
+  update_forward_kinematics(m, d, q);
+  const Eigen::Isometry3d at_q = d.link_poses[4];
+  // a planted pose survives an update at the same q, and is replaced when q changes at all
+  d.link_poses[4].translation().x() += 1.0;
+  update_forward_kinematics(m, d, q);
+  EXPECT_EQ(d.link_poses[4].translation().x(), at_q.translation().x() + 1.0);
+  VecX q2 = q;
+  q2[2] = std::nextafter(q2[2], 1.0);
+  update_forward_kinematics(m, d, q2);
+  EXPECT_LT((d.link_poses[4].matrix() - fk_link(m, q2, 4).matrix()).norm(), 1e-15);
+  q2[0] = std::nan("");
+  EXPECT_THROW(update_forward_kinematics(m, d, q2), std::invalid_argument);
 }
 
 }  // namespace
