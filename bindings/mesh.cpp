@@ -46,6 +46,10 @@ void bind_mesh(nb::module_& m) {
   m.def("load_surface_mesh", &load_surface_mesh, "path"_a, nb::call_guard<nb::gil_scoped_release>(),
         "Read STL, OBJ, DAE or any format assimp knows into one triangle mesh (file units).\n"
         "Raises ValueError naming the file when it cannot be read or has no triangles.");
+  m.def("winding_numbers", &winding_numbers, "vertices"_a, "faces"_a, "points"_a,
+        nb::call_guard<nb::gil_scoped_release>(),
+        "Generalized winding number (#P,) of the triangles at each point: about 1 inside and 0 outside\n"
+        "a closed outward-wound surface, robust to nested shells and duplicate triangles.");
 }
 
 }  // namespace pliant::bindings

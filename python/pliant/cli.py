@@ -213,6 +213,36 @@ def cmd_mesh(args) -> int:
     return meshgen.main(args)
 
 
+def cmd_robot_spheres(args) -> int:
+    from . import sphere_fitting
+
+    if not 0.0 < args.coverage <= 1.0:
+        raise UsageError(f"--coverage must be in (0, 1], got {args.coverage}")
+    if args.tolerance < 0.0 or args.overshoot <= 0.0:
+        raise UsageError("--tolerance must be >= 0 and --overshoot > 0 (metres)")
+    print(f"pliant robot spheres: fitting {args.geometry} geometry of {args.urdf}", flush=True)
+
+    def report(lf):
+        print(f"  {lf.link:24s} {lf.fit.count:4d} spheres  coverage {100 * lf.fit.coverage:6.2f} %  "
+              f"overshoot {1000 * lf.fit.max_overshoot:5.2f} mm", flush=True)
+
+    fit = sphere_fitting.fit_robot_spheres(args.urdf, geometry=args.geometry, coverage=args.coverage,
+                                           coverage_tolerance=args.tolerance, max_overshoot=args.overshoot,
+                                           progress=report)
+    header = Path(args.header).read_text() if args.header else f"fitted to the {args.geometry} geometry of {Path(args.urdf).name}"
+    names = set(fit.links[i].link for i in range(len(fit.links)))
+    for a, b in args.ignore or []:
+        if a not in names or b not in names:
+            raise UsageError(f"--ignore {a} {b}: both links need spheres (links with spheres: {', '.join(sorted(names))})")
+    fit.write(args.out, header=header, ignore=[tuple(p) for p in args.ignore or []])
+    short = [lf.link for lf in fit.links if lf.fit.coverage < args.coverage]
+    print(f"pliant robot spheres: {fit.count} spheres on {len(fit.links)} links written to {args.out}", flush=True)
+    if short:
+        print(f"pliant robot spheres: coverage below {100 * args.coverage:g} % on: {', '.join(short)}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -278,6 +308,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     meshgen.add_arguments(m)
     m.set_defaults(func=cmd_mesh)
+
+    rb = sub.add_parser("robot", help="robot descriptions: fit collision spheres to a URDF's link meshes",
+                        description="Tools for robot descriptions.")
+    rsub = rb.add_subparsers(dest="robot_command", metavar="ACTION")
+    rsub.required = True
+    sp = rsub.add_parser("spheres", help="fit collision spheres to every link's meshes",
+                         description="Fit spheres to each link's collision meshes (or visual ones) so that at "
+                                     "least --coverage of every link's surface lies within --tolerance of its "
+                                     "spheres and no sphere reaches more than --overshoot beyond the surface, "
+                                     "with as few spheres as a greedy cover finds; write pliant's sphere file. "
+                                     "package:// paths are searched in ROS_PACKAGE_PATH, PLIANT_PACKAGE_PATH "
+                                     "and the URDF's folders upward. Exit code 1 when a link falls short.")
+    sp.add_argument("urdf", help="the URDF file")
+    sp.add_argument("--out", required=True, metavar="FILE", help="the sphere file to write")
+    sp.add_argument("--geometry", choices=("collision", "visual"), default="collision",
+                    help="fit to collision (default) or visual shapes; either falls back to the other")
+    sp.add_argument("--coverage", type=float, default=0.99, help="fraction of each link's surface (default 0.99)")
+    sp.add_argument("--tolerance", type=float, default=0.005, metavar="M",
+                    help="covered = within this of a sphere (m, default 0.005)")
+    sp.add_argument("--overshoot", type=float, default=0.010, metavar="M",
+                    help="largest reach of a sphere beyond the surface (m, default 0.010)")
+    sp.add_argument("--ignore", nargs=2, action="append", metavar=("LINK_A", "LINK_B"),
+                    help="write an 'ignore LINK_A LINK_B' line (repeatable): never check those two links")
+    sp.add_argument("--header", metavar="FILE", help="text for the file's comment header (default: one line)")
+    sp.set_defaults(func=cmd_robot_spheres)
 
     st = sub.add_parser("stream", help="stream joint targets to the YuMi over EGM (run, sim)",
                         description="Stream joint targets to the YuMi over ABB EGM (run), or simulate the "

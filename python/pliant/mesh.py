@@ -17,6 +17,7 @@ from .data import mesh_path
 TetMesh = _mesh.TetMesh
 SurfaceMesh = _mesh.SurfaceMesh
 load_surface_mesh = _mesh.load_surface_mesh
+winding_numbers = _mesh.winding_numbers
 
 __all__ = [
     "TetMesh",
@@ -27,6 +28,7 @@ __all__ = [
     "load_mesh",
     "save_mesh",
     "load_surface_mesh",
+    "winding_numbers",
     "default_bar",
     "default_frame",
     "BAR_LENGTH",

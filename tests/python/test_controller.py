@@ -144,7 +144,9 @@ def test_published_joints_are_a_path_yumi_can_follow(scene):
     assert np.max(np.abs(v) / lim.max_velocity) <= 1.0 + 1e-9
     assert np.max(np.abs(v) / lim.max_velocity) > 0.5  # and it moved briskly
     assert final.status == control.ControlStatus.BEST_REACHABLE  # the S is met to about 0.9 mm
-    assert final.status_text == "best reachable (reach)"
+    # with spheres fitted to the real link meshes, the left gripper ends within the barrier's
+    # 1 cm of its own forearm: the wrist bend is what limits the S
+    assert final.status_text == "best reachable (collision: yumi_link_5_l / gripper_l_base)"
     assert 0.5e-3 < final.error < 1.5e-3
     assert control.ControlStatus.WORKING in {st for _, _, st in samples}
 
@@ -158,7 +160,9 @@ def test_status_words_for_met_and_unreachable_targets(scene):
         assert ctl.wait_settled(20.0)
         assert ctl.state.status_text == "converged" and ctl.state.error < 5e-4
         ctl.set_target(node, scene.positions[node] + [0.0, 0.0, 1.0])  # a metre up: out of reach
-        assert ctl.wait_settled(30.0)
+        # the grippers end pressed together; along the union of the fitted gripper spheres the
+        # optimizer creeps for about 50 s before it stops (about 11 s with the old hand-placed spheres)
+        assert ctl.wait_settled(90.0)
         st = ctl.state
         assert st.status == control.ControlStatus.BEST_REACHABLE and st.error > 0.01, st.status_text
         assert st.active_constraint != control.ActiveConstraint.NONE and st.status_text.startswith("best reachable (")

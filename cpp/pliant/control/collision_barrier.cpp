@@ -20,30 +20,26 @@ VecX CollisionBarrier::distances(const VecX& theta) const {
 }
 
 double CollisionBarrier::value(const VecX&, const VecX& theta) const {
-  const VecX d = distances(theta);
+  // the barrier is zero beyond its activation distance: only the near pairs count
+  forward_kinematics(*robot_, data_, theta);
   double v = 0.0;
-  for (Index p = 0; p < d.size(); ++p) v += barrier_.value(d[p]);
+  for (const SphereContact& c : collision_->contacts_within(data_, barrier_.activation)) v += barrier_.value(c.distance.distance);
   return weight_ * v;
 }
 
 void CollisionBarrier::active_gradients(const VecX& theta, std::vector<int>& pairs, std::vector<double>& d,
                                         MatX& grads) const {
   forward_kinematics(*robot_, data_, theta);
-  pairs = collision_->pairs_within(data_, barrier_.activation);
+  const std::vector<SphereContact> near = collision_->contacts_within(data_, barrier_.activation);
+  pairs.clear();
   d.clear();
-  grads.resize(static_cast<Index>(pairs.size()), robot_->nq());
-  Mat3X Ja(3, robot_->nq()), Jb(3, robot_->nq());
-  for (size_t k = 0; k < pairs.size(); ++k) {
-    const auto [i, j] = collision_->pairs()[static_cast<size_t>(pairs[k])];
-    const auto& a = collision_->spheres()[static_cast<size_t>(i)];
-    const auto& b = collision_->spheres()[static_cast<size_t>(j)];
-    const Vec3 diff = point_position(data_, a.link, a.center) - point_position(data_, b.link, b.center);
-    const double len = diff.norm();
-    d.push_back(len - a.radius - b.radius);
-    const Vec3 n = len > 1e-12 ? Vec3(diff / len) : Vec3::UnitZ();
-    point_jacobian(*robot_, data_, a.link, a.center, Ja);
-    point_jacobian(*robot_, data_, b.link, b.center, Jb);
-    grads.row(static_cast<Index>(k)) = n.transpose() * (Ja - Jb);
+  grads.resize(static_cast<Index>(near.size()), robot_->nq());
+  VecX g(robot_->nq());
+  for (size_t k = 0; k < near.size(); ++k) {
+    pairs.push_back(near[k].pair);
+    d.push_back(near[k].distance.distance);
+    collision_->pair_gradient(*robot_, data_, near[k].pair, g);
+    grads.row(static_cast<Index>(k)) = g.transpose();
   }
 }
 

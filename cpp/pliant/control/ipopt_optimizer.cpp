@@ -90,16 +90,9 @@ class ThetaTnlp final : public Ipopt::TNLP {
     RobotData data(robot);
     forward_kinematics(robot, data, Eigen::Map<const VecX>(x, n));
     const CollisionModel& c = collisions_->collision();
-    Mat3X Ja(3, n), Jb(3, n);
+    VecX row(n);
     for (IpIndex p = 0, e = 0; p < m; ++p) {
-      const auto [i, j] = c.pairs()[static_cast<size_t>(pairs_[static_cast<size_t>(p)])];
-      const auto& a = c.spheres()[static_cast<size_t>(i)];
-      const auto& b = c.spheres()[static_cast<size_t>(j)];
-      const Vec3 diff = point_position(data, a.link, a.center) - point_position(data, b.link, b.center);
-      const Vec3 nrm = diff.norm() > 1e-12 ? Vec3(diff.normalized()) : Vec3::UnitZ();
-      point_jacobian(robot, data, a.link, a.center, Ja);
-      point_jacobian(robot, data, b.link, b.center, Jb);
-      const Eigen::RowVectorXd row = nrm.transpose() * (Ja - Jb);
+      c.pair_gradient(robot, data, pairs_[static_cast<size_t>(p)], row);
       for (IpIndex k = 0; k < n; ++k, ++e) values[e] = row[k];
     }
     return true;

@@ -3,6 +3,7 @@
 #include <pliant/common/errors.hpp>
 #include <pliant/common/text_file.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <numeric>
 #include <set>
@@ -25,22 +26,45 @@ CollisionModel::CollisionModel(const RobotModel& model, std::vector<CollisionSph
   std::iota(body_of_link_.begin(), body_of_link_.end(), 0);
   for (const Joint& j : model.joints())  // topological order: the parent's body is final
     if (j.type == JointType::FIXED) body_of_link_[static_cast<size_t>(j.child_link)] = body_of_link_[static_cast<size_t>(j.parent_link)];
-  std::set<std::pair<int, int>> excluded;  // body pairs (min, max)
+  std::set<std::pair<int, int>> excluded_bodies;  // (min, max)
   auto key = [](int a, int b) { return std::make_pair(std::min(a, b), std::max(a, b)); };
   for (const Joint& j : model.joints())
     if (j.type != JointType::FIXED)
-      excluded.insert(key(body_of_link_[static_cast<size_t>(j.parent_link)], body_of_link_[static_cast<size_t>(j.child_link)]));
+      excluded_bodies.insert(key(body_of_link_[static_cast<size_t>(j.parent_link)], body_of_link_[static_cast<size_t>(j.child_link)]));
+  std::set<std::pair<int, int>> ignored_links;
   for (const auto& [a, b] : ignored_link_pairs) {
     if (a < 0 || b < 0 || a >= model.num_links() || b >= model.num_links())
       throw_invalid("CollisionModel: ignored link pair (", a, ", ", b, ") outside [0, ", model.num_links(), ")");
-    excluded.insert(key(body_of_link_[static_cast<size_t>(a)], body_of_link_[static_cast<size_t>(b)]));
+    ignored_links.insert(key(a, b));
   }
-  for (size_t i = 0; i < spheres_.size(); ++i)
-    for (size_t j = i + 1; j < spheres_.size(); ++j) {
-      const int bi = body_of_link_[static_cast<size_t>(spheres_[i].link)];
-      const int bj = body_of_link_[static_cast<size_t>(spheres_[j].link)];
-      if (bi == bj || excluded.count(key(bi, bj))) continue;
-      pairs_.emplace_back(static_cast<int>(i), static_cast<int>(j));
+  // spheres by link, a bounding sphere per link, and the pairs in blocks of two links
+  std::vector<std::vector<int>> by_link(static_cast<size_t>(model.num_links()));
+  for (size_t s = 0; s < spheres_.size(); ++s) by_link[static_cast<size_t>(spheres_[s].link)].push_back(static_cast<int>(s));
+  std::vector<int> bound_of_link(by_link.size(), -1);
+  for (size_t l = 0; l < by_link.size(); ++l) {
+    if (by_link[l].empty()) continue;
+    Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+    for (int s : by_link[l]) {
+      lo = lo.cwiseMin(spheres_[static_cast<size_t>(s)].center);
+      hi = hi.cwiseMax(spheres_[static_cast<size_t>(s)].center);
+    }
+    LinkBound b{static_cast<int>(l), 0.5 * (lo + hi), 0.0, by_link[l]};
+    for (int s : by_link[l])
+      b.radius = std::max(b.radius, (spheres_[static_cast<size_t>(s)].center - b.center).norm() + spheres_[static_cast<size_t>(s)].radius);
+    bound_of_link[l] = static_cast<int>(bounds_.size());
+    bounds_.push_back(b);
+  }
+  for (size_t la = 0; la < by_link.size(); ++la)
+    for (size_t lb = la; lb < by_link.size(); ++lb) {
+      if (by_link[la].empty() || by_link[lb].empty()) continue;
+      const int ba = body_of_link_[la], bb = body_of_link_[lb];
+      if (ba == bb || excluded_bodies.count(key(ba, bb)) || ignored_links.count(key(static_cast<int>(la), static_cast<int>(lb))))
+        continue;
+      PairBlock block{bound_of_link[la], bound_of_link[lb], static_cast<int>(pairs_.size()), 0};
+      for (int i : by_link[la])
+        for (int j : by_link[lb]) pairs_.emplace_back(std::min(i, j), std::max(i, j));
+      block.end = static_cast<int>(pairs_.size());
+      blocks_.push_back(block);
     }
 }
 
@@ -99,41 +123,93 @@ void CollisionModel::centers(const RobotData& data, Eigen::Ref<MatX3> out) const
 
 void CollisionModel::distances(const RobotData& data, Eigen::Ref<VecX> out) const {
   PLIANT_CHECK_SIZE(out.size(), num_pairs(), "CollisionModel.distances: size of out");
+  MatX3 c(num_spheres(), 3);
+  centers(data, c);
   for (size_t k = 0; k < pairs_.size(); ++k) {
-    const auto& a = spheres_[static_cast<size_t>(pairs_[k].first)];
-    const auto& b = spheres_[static_cast<size_t>(pairs_[k].second)];
-    out[static_cast<Eigen::Index>(k)] =
-        (point_position(data, a.link, a.center) - point_position(data, b.link, b.center)).norm() - a.radius - b.radius;
+    const auto [i, j] = pairs_[k];
+    out[static_cast<Index>(k)] = sphere_distance(c.row(i).transpose(), spheres_[static_cast<size_t>(i)].radius,
+                                                 c.row(j).transpose(), spheres_[static_cast<size_t>(j)].radius)
+                                     .distance;
   }
+}
+
+void CollisionModel::pair_gradient(const RobotModel& model, const RobotData& data, int pair, Eigen::Ref<VecX> out) const {
+  if (pair < 0 || pair >= num_pairs()) throw_out_of_range("CollisionModel.pair_gradient: pair ", pair, " outside [0, ", num_pairs(), ")");
+  PLIANT_CHECK_SIZE(out.size(), nq_, "CollisionModel.pair_gradient: size of out");
+  const auto& a = spheres_[static_cast<size_t>(pairs_[static_cast<size_t>(pair)].first)];
+  const auto& b = spheres_[static_cast<size_t>(pairs_[static_cast<size_t>(pair)].second)];
+  const SphereDistance sd =
+      sphere_distance(point_position(data, a.link, a.center), a.radius, point_position(data, b.link, b.center), b.radius);
+  Mat3X Ja(3, nq_), Jb(3, nq_);
+  point_jacobian(model, data, a.link, a.center, Ja);
+  point_jacobian(model, data, b.link, b.center, Jb);
+  out = (Ja - Jb).transpose() * sd.normal;
 }
 
 void CollisionModel::distance_jacobian(const RobotModel& model, const RobotData& data, Eigen::Ref<MatX> out) const {
   PLIANT_CHECK_SIZE(out.rows(), num_pairs(), "CollisionModel.distance_jacobian: rows of out");
   PLIANT_CHECK_SIZE(out.cols(), nq_, "CollisionModel.distance_jacobian: columns of out");
-  Mat3X Ja(3, nq_), Jb(3, nq_);
-  for (size_t k = 0; k < pairs_.size(); ++k) {
-    const auto& a = spheres_[static_cast<size_t>(pairs_[k].first)];
-    const auto& b = spheres_[static_cast<size_t>(pairs_[k].second)];
-    const Vec3 d = point_position(data, a.link, a.center) - point_position(data, b.link, b.center);
-    const double len = d.norm();
-    // coincident centres have no direction; any unit vector is a valid subgradient
-    const Vec3 n = len > 1e-12 ? Vec3(d / len) : Vec3::UnitZ();
-    point_jacobian(model, data, a.link, a.center, Ja);
-    point_jacobian(model, data, b.link, b.center, Jb);
-    out.row(static_cast<Eigen::Index>(k)) = n.transpose() * (Ja - Jb);
+  VecX g(nq_);
+  for (int k = 0; k < num_pairs(); ++k) {
+    pair_gradient(model, data, k, g);
+    out.row(k) = g.transpose();
   }
+}
+
+std::vector<SphereContact> CollisionModel::contacts_within(const RobotData& data, double margin) const {
+  std::vector<Vec3> bound_centers(bounds_.size());
+  for (size_t b = 0; b < bounds_.size(); ++b) bound_centers[b] = point_position(data, bounds_[b].link, bounds_[b].center);
+  std::vector<Vec3> world(spheres_.size());
+  std::vector<char> placed(spheres_.size(), 0);
+  auto center = [&](int s) -> const Vec3& {
+    if (!placed[static_cast<size_t>(s)]) {
+      const auto& sp = spheres_[static_cast<size_t>(s)];
+      world[static_cast<size_t>(s)] = point_position(data, sp.link, sp.center);
+      placed[static_cast<size_t>(s)] = 1;
+    }
+    return world[static_cast<size_t>(s)];
+  };
+  std::vector<SphereContact> out;
+  for (const PairBlock& block : blocks_) {
+    const auto& ba = bounds_[static_cast<size_t>(block.bound_a)];
+    const auto& bb = bounds_[static_cast<size_t>(block.bound_b)];
+    if (sphere_distance(bound_centers[static_cast<size_t>(block.bound_a)], ba.radius,
+                        bound_centers[static_cast<size_t>(block.bound_b)], bb.radius).distance >= margin)
+      continue;  // no pair of the two links can be closer than their bounding spheres
+    for (int k = block.begin; k < block.end; ++k) {
+      const auto [i, j] = pairs_[static_cast<size_t>(k)];
+      const SphereDistance sd =
+          sphere_distance(center(i), spheres_[static_cast<size_t>(i)].radius, center(j), spheres_[static_cast<size_t>(j)].radius);
+      if (sd.distance < margin) out.push_back({k, sd});
+    }
+  }
+  return out;
 }
 
 std::vector<int> CollisionModel::pairs_within(const RobotData& data, double margin) const {
   std::vector<int> out;
-  for (size_t k = 0; k < pairs_.size(); ++k) {
-    const auto& a = spheres_[static_cast<size_t>(pairs_[k].first)];
-    const auto& b = spheres_[static_cast<size_t>(pairs_[k].second)];
-    const double dist =
-        (point_position(data, a.link, a.center) - point_position(data, b.link, b.center)).norm() - a.radius - b.radius;
-    if (dist < margin) out.push_back(static_cast<int>(k));
-  }
+  for (const SphereContact& c : contacts_within(data, margin)) out.push_back(c.pair);
   return out;
+}
+
+void CollisionModel::place(const RobotData& data, PlacedSpheres& out) const {
+  out.centers.resize(spheres_.size());
+  for (size_t s = 0; s < spheres_.size(); ++s) out.centers[s] = point_position(data, spheres_[s].link, spheres_[s].center);
+  out.bound_centers.resize(bounds_.size());
+  for (size_t b = 0; b < bounds_.size(); ++b) out.bound_centers[b] = point_position(data, bounds_[b].link, bounds_[b].center);
+}
+
+void CollisionModel::spheres_near_point(const PlacedSpheres& placed, const Vec3& p, double margin,
+                                        const std::vector<char>& skip_link, std::vector<PointContact>& out) const {
+  for (size_t b = 0; b < bounds_.size(); ++b) {
+    const LinkBound& bound = bounds_[b];
+    if (!skip_link.empty() && skip_link[static_cast<size_t>(bound.link)]) continue;
+    if (sphere_distance(p, 0.0, placed.bound_centers[b], bound.radius).distance >= margin) continue;
+    for (int s : bound.spheres) {
+      const SphereDistance sd = sphere_distance(p, 0.0, placed.centers[static_cast<size_t>(s)], spheres_[static_cast<size_t>(s)].radius);
+      if (sd.distance < margin) out.push_back({s, sd});
+    }
+  }
 }
 
 }  // namespace pliant

@@ -6,6 +6,7 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <cmath>
 #include <vector>
 
 namespace pliant {
@@ -48,6 +49,33 @@ SurfaceMesh load_surface_mesh(const std::string& path) {
   out.faces.resize(static_cast<Index>(faces.size()), 3);
   for (size_t i = 0; i < faces.size(); ++i) out.faces.row(static_cast<Index>(i)) = faces[i].transpose();
   return out;
+}
+
+}  // namespace pliant
+
+namespace pliant {
+
+VecX winding_numbers(ConstRef<MatX3> vertices, ConstRef<MatX3i> faces, ConstRef<MatX3> points) {
+  const Index nv = vertices.rows();
+  if (faces.size() > 0 && (faces.minCoeff() < 0 || faces.maxCoeff() >= nv))
+    throw_invalid("winding_numbers: face indices must be in [0, ", nv, ")");
+  VecX w = VecX::Zero(points.rows());
+  for (Index p = 0; p < points.rows(); ++p) {
+    const Vec3 q = points.row(p).transpose();
+    double sum = 0.0;
+    for (Index f = 0; f < faces.rows(); ++f) {
+      const Vec3 a = vertices.row(faces(f, 0)).transpose() - q;
+      const Vec3 b = vertices.row(faces(f, 1)).transpose() - q;
+      const Vec3 c = vertices.row(faces(f, 2)).transpose() - q;
+      const double la = a.norm(), lb = b.norm(), lc = c.norm();
+      // Van Oosterom and Strackee: tan(Omega / 2) = a.(b x c) / (la lb lc + (a.b) lc + (b.c) la + (c.a) lb)
+      const double num = a.dot(b.cross(c));
+      const double den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+      sum += std::atan2(num, den);
+    }
+    w[p] = sum / (2.0 * M_PI);
+  }
+  return w;
 }
 
 }  // namespace pliant

@@ -20,4 +20,13 @@ struct SurfaceMesh {
 /// holds no triangles.
 SurfaceMesh load_surface_mesh(const std::string& path);
 
+/// Generalized winding number of a triangle soup at each point (Jacobson et al. 2013): the sum
+/// of the triangles' signed solid angles over 4 pi. About 1 inside and 0 outside a closed,
+/// outward-wound surface, and still near those values for nested shells, duplicated or
+/// unwelded triangles and small holes, where parity and normal tests fail.
+/// @param[in] vertices #V x 3. @param[in] faces #F x 3 indices into vertices.
+/// @param[in] points #P x 3. @return size #P.
+/// @throws std::invalid_argument for a face index outside [0, #V).
+VecX winding_numbers(ConstRef<MatX3> vertices, ConstRef<MatX3i> faces, ConstRef<MatX3> points);
+
 }  // namespace pliant

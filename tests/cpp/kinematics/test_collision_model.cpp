@@ -44,6 +44,46 @@ TEST(CollisionModel, PairsSkipSameBodyAdjacentAndIgnored) {
   EXPECT_EQ(got, expected);
 }
 
+TEST(CollisionModel, IgnoreDropsOnlyTheTwoLinksSpheres) {
+  // l2 and ltool form one rigid body; ignoring l2-r2 keeps ltool-r2 checked
+  const RobotModel m = load_urdf_string(kTwoArms);
+  const CollisionModel c = CollisionModel::from_string(m, std::string(kSpheres) + "ignore l2 r2\n");
+  std::set<std::pair<int, int>> got(c.pairs().begin(), c.pairs().end());
+  EXPECT_EQ(got, (std::set<std::pair<int, int>>{{0, 2}, {0, 3}, {1, 4}, {1, 5}, {2, 4}, {3, 4}, {3, 5}}));
+}
+
+TEST(CollisionModel, ContactsWithinAgreeWithAllDistances) {
+  // the bounding-sphere skip must never drop a pair that is within the margin
+  const RobotModel m = load_urdf_string(kTwoArms);
+  const CollisionModel c = CollisionModel::from_string(m, kSpheres);
+  RobotData d(m);
+  for (double a : {-2.5, -1.0, 0.0, 0.7, 2.0}) {
+    VecX q(4);
+    q << a, 0.5 * a, -a, 1.0 - a;
+    forward_kinematics(m, d, q);
+    VecX all(c.num_pairs());
+    c.distances(d, all);
+    for (double margin : {0.0, 0.05, 0.2, 1.0}) {
+      std::set<int> expected;
+      for (int k = 0; k < c.num_pairs(); ++k)
+        if (all[k] < margin) expected.insert(k);
+      std::set<int> got;
+      for (const SphereContact& s : c.contacts_within(d, margin)) {
+        got.insert(s.pair);
+        EXPECT_NEAR(s.distance.distance, all[s.pair], 1e-15);
+      }
+      EXPECT_EQ(got, expected) << "q0 " << a << " margin " << margin;
+    }
+  }
+}
+
+TEST(CollisionModel, SphereDistanceKernel) {
+  const SphereDistance sd = sphere_distance(Vec3(0.3, 0.4, 0.0), 0.1, Vec3::Zero(), 0.2);
+  EXPECT_NEAR(sd.distance, 0.2, 1e-15);
+  EXPECT_LT((sd.normal - Vec3(0.6, 0.8, 0.0)).norm(), 1e-15);
+  EXPECT_EQ(sphere_distance(Vec3::Zero(), 0.1, Vec3::Zero(), 0.1).normal, Vec3::UnitZ());
+}
+
 TEST(CollisionModel, DistanceAndJacobianMatchFiniteDifferences) {
   const RobotModel m = load_urdf_string(kTwoArms);
   const CollisionModel c = CollisionModel::from_string(m, kSpheres);
