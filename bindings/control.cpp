@@ -3,6 +3,7 @@
 #include <pliant/control/centerline_target.hpp>
 #include <pliant/control/interactive_controller.hpp>
 #include <pliant/control/joint_path.hpp>
+#include <pliant/control/clearance_barrier.hpp>
 #include <pliant/control/collision_barrier.hpp>
 #include <pliant/control/joint_limit_barrier.hpp>
 #include <pliant/control/node_targets.hpp>
@@ -118,6 +119,11 @@ void bind_control(nb::module_& m) {
         for (const auto& g : s.grips().grips()) out.push_back(g.name);
         return out;
       })
+      .def("grip_links", [](const ShapeScene& s) {
+        std::vector<int> out;
+        for (const auto& g : s.grips().grips()) out.push_back(g.link);
+        return out;
+      }, "link index of each grip, in grip_names order")
       .def("grip_node_sets", [](const ShapeScene& s) {
         std::vector<VecXi> out;
         for (const auto& g : s.grips().grips()) out.push_back(g.nodes);
@@ -240,6 +246,28 @@ void bind_control(nb::module_& m) {
       .def_static("default_barrier", &CollisionBarrier::default_barrier)
       .def("distances", &CollisionBarrier::distances, "theta"_a)
       .def_prop_ro("barrier", &CollisionBarrier::barrier);
+
+  nb::class_<ClearanceBarrier, ObjectiveTerm>(
+      m, "ClearanceBarrier",
+      "Barriers keeping the object's nodes out of the robot's collision spheres, except the spheres of the grip links' bodies.")
+      .def("__init__",
+           [](ClearanceBarrier* self, std::shared_ptr<RobotModel> robot, std::shared_ptr<CollisionModel> c,
+              ConstRef<VecXi> nodes, Index num_nodes, const std::vector<int>& grip_links, const Barrier& b) {
+             new (self) ClearanceBarrier(const_model(std::move(robot)), std::move(c), nodes, num_nodes, grip_links, b);
+           },
+           "robot"_a, "collision"_a, "nodes"_a, "num_nodes"_a, "grip_links"_a,
+           "barrier"_a = ClearanceBarrier::default_barrier())
+      .def_static("default_barrier", &ClearanceBarrier::default_barrier)
+      .def(
+          "clearance",
+          [](const ClearanceBarrier& b, const VecX& x, const VecX& theta) {
+            const Clearance c = b.clearance(x, theta);
+            return std::make_tuple(c.distance, c.node, c.link);
+          },
+          "x"_a, "theta"_a,
+          "(distance (m), node, link) of the closest checked node-sphere pair; (1e300, -1, -1) when none is checked.")
+      .def_prop_ro("nodes", &ClearanceBarrier::nodes)
+      .def_prop_ro("barrier", &ClearanceBarrier::barrier);
 
   nb::class_<StabilityBarrier, ObjectiveTerm>(
       m, "StabilityBarrier",

@@ -17,6 +17,7 @@ NodeTargets = _ctl.NodeTargets
 CenterlineTarget = _ctl.CenterlineTarget
 JointLimitBarrier = _ctl.JointLimitBarrier
 CollisionBarrier = _ctl.CollisionBarrier
+ClearanceBarrier = _ctl.ClearanceBarrier
 Smoothness = _ctl.Smoothness
 StabilityBarrier = _ctl.StabilityBarrier
 UserTerm = _ctl.UserTerm
@@ -30,7 +31,7 @@ OptimizationResult = _ctl.OptimizationResult
 METHODS = ("lbfgs", "bfgs", "gauss_newton", "ipopt")
 
 __all__ = [
-    "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier",
+    "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
     "Smoothness", "StabilityBarrier", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
     "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "PathLimits", "JointPath",
     "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",
@@ -144,7 +145,8 @@ class Controller:
     """
 
     def __init__(self, scene, method: str = "gauss_newton", centerline: bool = False, terms=(),
-                 joint_limits: bool = True, collisions: bool = True, regularization: float = 1e-6,
+                 joint_limits: bool = True, collisions: bool = True, clearance: bool = True,
+                 regularization: float = 1e-6,
                  path_limits: PathLimits | None = None, lead_time: float = 0.25, clock_rate: float = 1.0,
                  target_tolerance: float = 5e-4, snap_tolerance: float = 2e-3, stability_period: float = 0.05,
                  stability_threshold: float | None = None, idle_wait: float = 0.02, interrupt_after: float = 0.25,
@@ -158,6 +160,8 @@ class Controller:
             extra.append(scene.joint_limit_barrier())
         if collisions and scene.robot.collision is not None:
             extra.append(scene.collision_barrier())
+        if clearance and scene.robot.collision is not None:
+            extra.append(scene.clearance_barrier())
         self.centerline = scene.centerline_target() if centerline else None
         opts = _ctl.ControllerOptions()
         opts.optimizer = make_options(method, **optimizer_options)

@@ -47,19 +47,25 @@ class ValidationReport:
     closest_links: tuple
     min_volume_ratio: float        #: smallest element J (> 0: nothing inverted)
     statics_status: str
+    #: smallest signed distance of an object surface node from a robot sphere (m; < 0 inside one),
+    #: grips left out (see :meth:`Scene.clearance_barrier`); inf without a collision model
+    object_clearance: float = float("inf")
+    object_clearance_link: str = ""    #: the link of that sphere
 
     @property
     def ok(self) -> bool:
-        """Equilibrium within 1e-6 of the weight, grips within 0.1 mm, limits and collisions respected."""
+        """Equilibrium within 1e-6 of the weight, grips within 0.1 mm, limits, self-collision and
+        object-robot clearance respected."""
         return (self.residual_force <= 1e-6 * self.weight and self.max_grip_distance < 1e-4
-                and self.min_joint_limit_margin >= 0 and self.min_collision_distance > 0 and self.min_volume_ratio > 0)
+                and self.min_joint_limit_margin >= 0 and self.min_collision_distance > 0 and self.min_volume_ratio > 0
+                and self.object_clearance > 0)
 
     def __str__(self) -> str:
         return (f"residual force {self.residual_force:.2e} N ({self.residual_force / self.weight:.1e} of the weight), "
                 f"grip distance max {self.max_grip_distance * 1e3:.4f} mm, joint-limit margin "
                 f"{np.degrees(self.min_joint_limit_margin):.1f} deg, collision clearance "
                 f"{self.min_collision_distance * 1e3:.1f} mm ({self.closest_links[0]} / {self.closest_links[1]}), "
-                f"min J {self.min_volume_ratio:.3f}, statics {self.statics_status}")
+                f"object clearance {self.object_clearance * 1e3:.1f} mm ({self.object_clearance_link or '-'}), min J {self.min_volume_ratio:.3f}, statics {self.statics_status}")
 
 
 @dataclass
@@ -119,6 +125,19 @@ class Scene:
         b = control.CollisionBarrier.default_barrier() if barrier is None else barrier
         return control.CollisionBarrier(self.robot.model, self.robot.collision, b)
 
+    def clearance_barrier(self, barrier: control.Barrier | None = None) -> control.ClearanceBarrier:
+        """A barrier keeping the object's surface nodes out of the robot's collision spheres. Not
+        checked: the gripped nodes, and the spheres of the rigid bodies holding a grip (gripper,
+        fingers, flange), which hold the object by design."""
+        if self.robot.collision is None:
+            raise ValueError("the robot has no collision model")
+        b = control.ClearanceBarrier.default_barrier() if barrier is None else barrier
+        surface = np.unique(np.asarray(self.mesh.boundary_faces()).reshape(-1))
+        nodes = np.setdiff1d(surface, np.asarray(self.core.grip_nodes)).astype(np.int64)
+        grip_links = list(self.core.grip_links())
+        return control.ClearanceBarrier(self.robot.model, self.robot.collision, nodes, self.mesh.num_nodes,
+                                        grip_links, b)
+
     def stability_barrier(self, threshold: float, stiffness: float | None = None) -> control.StabilityBarrier:
         """A barrier keeping the stability margin (softest-mode eigenvalue, 1/s^2) above
         ``threshold``: the object is kept from getting close to buckling. ``stiffness`` defaults
@@ -127,8 +146,10 @@ class Scene:
         k = 1e-3 / threshold**2 if stiffness is None else float(stiffness)
         return control.StabilityBarrier(self.core, float(threshold), k)
 
-    def objective(self, *terms, joint_limits: bool = True, collisions: bool = True) -> control.Objective:
-        """An Objective of the given terms plus (by default) the joint-limit and collision barriers."""
+    def objective(self, *terms, joint_limits: bool = True, collisions: bool = True,
+                  clearance: bool = True) -> control.Objective:
+        """An Objective of the given terms plus (by default) the joint-limit, self-collision and
+        object-robot clearance barriers."""
         o = control.Objective()
         for t in terms:
             o.add_term(t)
@@ -136,6 +157,8 @@ class Scene:
             o.add_term(self.joint_limit_barrier())
         if collisions and self.robot.collision is not None:
             o.add_term(self.collision_barrier())
+        if clearance and self.robot.collision is not None:
+            o.add_term(self.clearance_barrier())
         return o
 
     def nearest_node(self, point) -> int:
@@ -153,8 +176,12 @@ class Scene:
         grip_gap = np.linalg.norm(x[gripped] - np.asarray(core.grip_targets), axis=1)
         theta = core.theta
         limit_margin = np.minimum(theta - self.robot.lower_limits, self.robot.upper_limits - theta)
+        clearance, clearance_link = float("inf"), ""
         if self.robot.collision is not None:
             d, a, b = self.robot.closest_pair(theta)
+            dist, _, link = self.clearance_barrier().clearance(np.ascontiguousarray(x).reshape(-1), theta)
+            if link >= 0:
+                clearance, clearance_link = float(dist), self.robot.link_names[link]
         else:
             d, a, b = float("inf"), "", ""
         weight = float(self.material.density * self.mesh.total_volume * np.linalg.norm(self.gravity))
@@ -169,6 +196,8 @@ class Scene:
             closest_links=(a, b),
             min_volume_ratio=float(np.min(core.volume_ratios())),
             statics_status=core.last_summary.status.name if core.solved else "NOT_SOLVED",
+            object_clearance=clearance,
+            object_clearance_link=clearance_link,
         )
 
     def export(self, path, objective: control.Objective | None = None, **extra) -> None:

@@ -25,7 +25,8 @@ add_executable(pliant_tests
   kinematics/test_collision_model.cpp
   control/test_control_terms.cpp
   control/test_joint_path.cpp
-  control/test_interactive_controller.cpp)
+  control/test_interactive_controller.cpp
+  control/test_clearance_barrier.cpp)
 target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)
 target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}"

@@ -7,6 +7,7 @@ target_sources(pliant_core PRIVATE
   centerline_target.hpp centerline_target.cpp
   joint_limit_barrier.hpp joint_limit_barrier.cpp
   collision_barrier.hpp collision_barrier.cpp
+  clearance_barrier.hpp clearance_barrier.cpp
   smoothness.hpp smoothness.cpp
   stability_barrier.hpp stability_barrier.cpp
   user_term.hpp
