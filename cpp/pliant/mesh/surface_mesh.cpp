@@ -6,6 +6,8 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <vector>
 
@@ -41,7 +43,14 @@ SurfaceMesh load_surface_mesh(const std::string& path) {
     throw_invalid("load_surface_mesh: cannot read '", path, "': ", importer.GetErrorString());
   std::vector<Vec3> verts;
   std::vector<Eigen::Matrix<Index, 3, 1>> faces;
-  collect(scene, scene->mRootNode, aiMatrix4x4(), verts, faces);
+  // assimp turns COLLADA files to its own y-up convention (a Z_UP file comes back rotated by
+  // -90 degrees about x). URDF link frames are z-up: turn back, so a Z_UP file keeps its own
+  // coordinates and a Y_UP file has its y axis along z, as ROS tools draw them
+  aiMatrix4x4 root;
+  std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : "";
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
+  if (ext == ".dae") aiMatrix4x4::RotationX(static_cast<ai_real>(M_PI / 2), root);
+  collect(scene, scene->mRootNode, root, verts, faces);
   if (faces.empty()) throw_invalid("load_surface_mesh: '", path, "' contains no triangles");
   SurfaceMesh out;
   out.vertices.resize(static_cast<Index>(verts.size()), 3);

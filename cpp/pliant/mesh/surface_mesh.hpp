@@ -16,6 +16,8 @@ struct SurfaceMesh {
 
 /// Load every mesh of a file through assimp into one triangle mesh (scene-graph transforms
 /// applied, identical vertices joined, polygons triangulated). Units are those of the file.
+/// COLLADA (.dae) files come out z-up as URDF expects: a Z_UP file in its own coordinates, a
+/// Y_UP file with its y axis turned onto z.
 /// @throws std::invalid_argument naming the file and assimp's reason when it cannot be read or
 /// holds no triangles.
 SurfaceMesh load_surface_mesh(const std::string& path);
