@@ -171,7 +171,27 @@ def cmd_gui(args) -> int:
     from . import scenes
     from .mesh import load_mesh
 
-    if args.scene == "frame":
+    if args.urdf is None and (args.grasp_links or args.spheres or args.theta0):
+        raise UsageError("--grasp-links, --spheres and --theta0 go with --urdf")
+    if args.urdf is not None:
+        if args.scene != "bar":
+            raise UsageError("--urdf makes a bar scene: the bar held between the --grasp-links")
+        if not args.grasp_links:
+            raise UsageError("--urdf needs --grasp-links LEFT RIGHT: the two links that hold the bar")
+        from .robots import Robot
+
+        robot = Robot.from_urdf(args.urdf, args.spheres)
+        theta0 = None
+        if args.theta0:
+            import numpy as np
+
+            try:
+                theta0 = np.radians([float(v) for v in args.theta0.split(",")])
+            except ValueError:
+                raise UsageError(f"--theta0 must be comma-separated degrees, got {args.theta0!r}") from None
+        scene = scenes.robot_bar(robot, args.grasp_links, theta0=theta0,
+                                 mesh=load_mesh(args.mesh) if args.mesh else None, name=Path(args.urdf).stem)
+    elif args.scene == "frame":
         if args.mesh:
             raise UsageError("--mesh is for the bar scene")
         scene = scenes.yumi_frame()
@@ -287,6 +307,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "otherwise.")
     g.add_argument("--scene", choices=("bar", "frame"), default="bar", help="bar (default) or frame")
     g.add_argument("--mesh", metavar="PATH", help="a bar mesh (.msh, .vtu, .mesh) instead of the default")
+    g.add_argument("--urdf", metavar="FILE", help="another robot: a URDF file (its mesh visuals are drawn; "
+                                                   "package:// found as for `pliant robot spheres`)")
+    g.add_argument("--grasp-links", nargs=2, metavar=("LEFT", "RIGHT"), help="with --urdf: the links holding the bar")
+    g.add_argument("--spheres", metavar="FILE", help="with --urdf: its collision-sphere file (default: no "
+                                                     "collision or clearance barriers)")
+    g.add_argument("--theta0", metavar="DEG,...", help="with --urdf: the joint angles (degrees, in the URDF's "
+                                                       "coordinate order) where the bar is gripped")
     g.add_argument("--host", default="127.0.0.1", help="address to serve on (default: %(default)s; "
                                                          "0.0.0.0 exposes the GUI to the network)")
     g.add_argument("--port", type=int, default=8080, help="port (default: %(default)s; the next free one "

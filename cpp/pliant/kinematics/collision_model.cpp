@@ -10,6 +10,33 @@
 #include <sstream>
 
 namespace pliant {
+namespace {
+
+constexpr size_t kClusterSize = 16;
+
+// splits the spheres at the median of their centres' widest extent until each part has at
+// most kClusterSize: nearby spheres share a cluster
+void split_cluster(const std::vector<CollisionSphere>& spheres, std::vector<int> members, std::vector<std::vector<int>>& out) {
+  if (members.size() <= kClusterSize) {
+    out.push_back(std::move(members));
+    return;
+  }
+  Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+  for (int s : members) {
+    lo = lo.cwiseMin(spheres[static_cast<size_t>(s)].center);
+    hi = hi.cwiseMax(spheres[static_cast<size_t>(s)].center);
+  }
+  Eigen::Index axis = 0;
+  (hi - lo).maxCoeff(&axis);
+  const auto mid = members.begin() + static_cast<long>(members.size() / 2);
+  std::nth_element(members.begin(), mid, members.end(), [&](int a, int b) {
+    return spheres[static_cast<size_t>(a)].center[axis] < spheres[static_cast<size_t>(b)].center[axis];
+  });
+  split_cluster(spheres, std::vector<int>(members.begin(), mid), out);
+  split_cluster(spheres, std::vector<int>(mid, members.end()), out);
+}
+
+}  // namespace
 
 CollisionModel::CollisionModel(const RobotModel& model, std::vector<CollisionSphere> spheres,
                                const std::vector<std::pair<int, int>>& ignored_link_pairs)
@@ -37,22 +64,39 @@ CollisionModel::CollisionModel(const RobotModel& model, std::vector<CollisionSph
       throw_invalid("CollisionModel: ignored link pair (", a, ", ", b, ") outside [0, ", model.num_links(), ")");
     ignored_links.insert(key(a, b));
   }
-  // spheres by link, a bounding sphere per link, and the pairs in blocks of two links
+  // spheres by link, split into clusters of at most kClusterSize spheres, a bounding sphere
+  // per cluster, and the pairs in blocks of two clusters: a large link (the robot's body) is
+  // then skipped piece by piece, not only whole
   std::vector<std::vector<int>> by_link(static_cast<size_t>(model.num_links()));
   for (size_t s = 0; s < spheres_.size(); ++s) by_link[static_cast<size_t>(spheres_[s].link)].push_back(static_cast<int>(s));
-  std::vector<int> bound_of_link(by_link.size(), -1);
+  std::vector<std::vector<int>> bounds_of_link(by_link.size());
   for (size_t l = 0; l < by_link.size(); ++l) {
-    if (by_link[l].empty()) continue;
+    std::vector<std::vector<int>> clusters;
+    if (!by_link[l].empty()) split_cluster(spheres_, by_link[l], clusters);
+    for (const auto& members : clusters) {
+      Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+      for (int s : members) {
+        lo = lo.cwiseMin(spheres_[static_cast<size_t>(s)].center);
+        hi = hi.cwiseMax(spheres_[static_cast<size_t>(s)].center);
+      }
+      LinkBound b{static_cast<int>(l), 0.5 * (lo + hi), 0.0, members};
+      for (int s : members)
+        b.radius = std::max(b.radius, (spheres_[static_cast<size_t>(s)].center - b.center).norm() + spheres_[static_cast<size_t>(s)].radius);
+      bounds_of_link[l].push_back(static_cast<int>(bounds_.size()));
+      bounds_.push_back(b);
+    }
+    if (clusters.empty()) continue;
+    // the link's clusters are consecutive: one sphere around them all, checked first
+    LinkExtent e{static_cast<int>(l), Vec3::Zero(), 0.0, bounds_of_link[l].front(), bounds_of_link[l].back() + 1};
     Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
     for (int s : by_link[l]) {
       lo = lo.cwiseMin(spheres_[static_cast<size_t>(s)].center);
       hi = hi.cwiseMax(spheres_[static_cast<size_t>(s)].center);
     }
-    LinkBound b{static_cast<int>(l), 0.5 * (lo + hi), 0.0, by_link[l]};
+    e.center = 0.5 * (lo + hi);
     for (int s : by_link[l])
-      b.radius = std::max(b.radius, (spheres_[static_cast<size_t>(s)].center - b.center).norm() + spheres_[static_cast<size_t>(s)].radius);
-    bound_of_link[l] = static_cast<int>(bounds_.size());
-    bounds_.push_back(b);
+      e.radius = std::max(e.radius, (spheres_[static_cast<size_t>(s)].center - e.center).norm() + spheres_[static_cast<size_t>(s)].radius);
+    extents_.push_back(e);
   }
   for (size_t la = 0; la < by_link.size(); ++la)
     for (size_t lb = la; lb < by_link.size(); ++lb) {
@@ -60,11 +104,14 @@ CollisionModel::CollisionModel(const RobotModel& model, std::vector<CollisionSph
       const int ba = body_of_link_[la], bb = body_of_link_[lb];
       if (ba == bb || excluded_bodies.count(key(ba, bb)) || ignored_links.count(key(static_cast<int>(la), static_cast<int>(lb))))
         continue;
-      PairBlock block{bound_of_link[la], bound_of_link[lb], static_cast<int>(pairs_.size()), 0};
-      for (int i : by_link[la])
-        for (int j : by_link[lb]) pairs_.emplace_back(std::min(i, j), std::max(i, j));
-      block.end = static_cast<int>(pairs_.size());
-      blocks_.push_back(block);
+      for (int ca : bounds_of_link[la])
+        for (int cb : bounds_of_link[lb]) {
+          PairBlock block{ca, cb, static_cast<int>(pairs_.size()), 0};
+          for (int i : bounds_[static_cast<size_t>(ca)].spheres)
+            for (int j : bounds_[static_cast<size_t>(cb)].spheres) pairs_.emplace_back(std::min(i, j), std::max(i, j));
+          block.end = static_cast<int>(pairs_.size());
+          blocks_.push_back(block);
+        }
     }
 }
 
@@ -197,17 +244,24 @@ void CollisionModel::place(const RobotData& data, PlacedSpheres& out) const {
   for (size_t s = 0; s < spheres_.size(); ++s) out.centers[s] = point_position(data, spheres_[s].link, spheres_[s].center);
   out.bound_centers.resize(bounds_.size());
   for (size_t b = 0; b < bounds_.size(); ++b) out.bound_centers[b] = point_position(data, bounds_[b].link, bounds_[b].center);
+  out.extent_centers.resize(extents_.size());
+  for (size_t e = 0; e < extents_.size(); ++e) out.extent_centers[e] = point_position(data, extents_[e].link, extents_[e].center);
 }
 
 void CollisionModel::spheres_near_point(const PlacedSpheres& placed, const Vec3& p, double margin,
                                         const std::vector<char>& skip_link, std::vector<PointContact>& out) const {
-  for (size_t b = 0; b < bounds_.size(); ++b) {
-    const LinkBound& bound = bounds_[b];
-    if (!skip_link.empty() && skip_link[static_cast<size_t>(bound.link)]) continue;
-    if (sphere_distance(p, 0.0, placed.bound_centers[b], bound.radius).distance >= margin) continue;
-    for (int s : bound.spheres) {
-      const SphereDistance sd = sphere_distance(p, 0.0, placed.centers[static_cast<size_t>(s)], spheres_[static_cast<size_t>(s)].radius);
-      if (sd.distance < margin) out.push_back({s, sd});
+  for (size_t e = 0; e < extents_.size(); ++e) {
+    const LinkExtent& extent = extents_[e];
+    if (!skip_link.empty() && skip_link[static_cast<size_t>(extent.link)]) continue;
+    if (sphere_distance(p, 0.0, placed.extent_centers[e], extent.radius).distance >= margin) continue;
+    for (int b = extent.first; b < extent.last; ++b) {
+      if (sphere_distance(p, 0.0, placed.bound_centers[static_cast<size_t>(b)], bounds_[static_cast<size_t>(b)].radius).distance >= margin)
+        continue;
+      for (int s : bounds_[static_cast<size_t>(b)].spheres) {
+        const SphereDistance sd =
+            sphere_distance(p, 0.0, placed.centers[static_cast<size_t>(s)], spheres_[static_cast<size_t>(s)].radius);
+        if (sd.distance < margin) out.push_back({s, sd});
+      }
     }
   }
 }

@@ -53,7 +53,8 @@ struct PointContact {
 /// Sphere centres and link bounds in the world at one configuration (CollisionModel::place).
 struct PlacedSpheres {
   std::vector<Vec3> centers;        ///< per sphere
-  std::vector<Vec3> bound_centers;  ///< per link that carries spheres
+  std::vector<Vec3> bound_centers;  ///< per cluster of spheres
+  std::vector<Vec3> extent_centers; ///< per link that carries spheres
 };
 
 /// Spheres and pairs. Pairs exclude spheres on the same rigid body (links joined by fixed joints)
@@ -87,8 +88,9 @@ class CollisionModel {
   void distance_jacobian(const RobotModel& model, const RobotData& data, Eigen::Ref<MatX> out) const;
   /// Gradient in q (size nq) of the distance of one pair. @pre forward_kinematics.
   void pair_gradient(const RobotModel& model, const RobotData& data, int pair, Eigen::Ref<VecX> out) const;
-  /// The pairs closer than margin (m), with distances. Link pairs whose bounding spheres are
-  /// farther apart than margin are skipped whole, so this costs far less than distances().
+  /// The pairs closer than margin (m), with distances. The spheres of each link are grouped in
+  /// clusters of at most 16 nearby spheres; cluster pairs whose bounding spheres are farther
+  /// apart than margin are skipped whole, so this costs far less than distances().
   std::vector<SphereContact> contacts_within(const RobotData& data, double margin) const;
   /// Indices of the pairs closer than margin (m).
   std::vector<int> pairs_within(const RobotData& data, double margin) const;
@@ -96,19 +98,25 @@ class CollisionModel {
   /// World sphere centres and link bounds at the configuration of data. @pre forward_kinematics.
   void place(const RobotData& data, PlacedSpheres& out) const;
   /// The spheres closer than margin (m) to the world point p, skipping the spheres of links with
-  /// skip_link[link] != 0 (skip_link empty: none skipped), appended to out. Links whose bounding
-  /// sphere is farther than margin are skipped whole.
+  /// skip_link[link] != 0 (skip_link empty: none skipped), appended to out. Clusters whose
+  /// bounding spheres are farther than margin are skipped whole.
   void spheres_near_point(const PlacedSpheres& placed, const Vec3& p, double margin, const std::vector<char>& skip_link,
                           std::vector<PointContact>& out) const;
 
  private:
-  struct LinkBound {  // a sphere around all spheres of a link, in its frame
+  struct LinkBound {  // a sphere around a cluster of spheres of one link, in its frame
     int link = -1;
     Vec3 center = Vec3::Zero();
     double radius = 0.0;
     std::vector<int> spheres;
   };
-  struct PairBlock {  // the pairs [begin, end) between the spheres of two links
+  struct LinkExtent {  // a sphere around all clusters [first, last) of one link, in its frame
+    int link = -1;
+    Vec3 center = Vec3::Zero();
+    double radius = 0.0;
+    int first = 0, last = 0;
+  };
+  struct PairBlock {  // the pairs [begin, end) between the spheres of two clusters
     int bound_a = -1, bound_b = -1;
     int begin = 0, end = 0;
   };
@@ -116,6 +124,7 @@ class CollisionModel {
   std::vector<std::pair<int, int>> pairs_;
   std::vector<int> body_of_link_;
   std::vector<LinkBound> bounds_;
+  std::vector<LinkExtent> extents_;
   std::vector<PairBlock> blocks_;
   int nq_ = 0;
 };

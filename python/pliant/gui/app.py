@@ -61,7 +61,8 @@ class GuiApp:
         # controller's goal, so the arm moves along the published path
         self.stream = StreamLink(lambda: self.session.state().goal, start_position=lambda: self.session.state().theta,
                                  joint_names=scene.robot.joint_names)
-        self._robot = robots.Robot(scene.robot.model)  # the refresh thread's own FK workspace
+        # the refresh thread's own FK workspace; the source locates the URDF's mesh files
+        self._robot = robots.Robot(scene.robot.model, source=scene.robot.source)
         self._period = 1.0 / float(rate)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -189,15 +190,19 @@ class GuiApp:
         cam.look_at = tuple(centre - np.array([0.0, 0.0, 0.05]))
         cam.position = tuple(centre + np.array([0.5, -0.38, 0.25]))
         cam.up = (0.0, 0.0, 1.0)
-        # robot: one frame per link carrying its visual shapes
+        # robot: one frame per link carrying its visual shapes, or its collision shapes where a
+        # visual mesh file is missing (descriptions often ship only the coarse collision meshes)
         self._link_frames: dict[int, object] = {}
+        self._mesh_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.drawn_meshes: list[str] = []  #: mesh files drawn, for tests and diagnostics
         for i, link in enumerate(self._robot.model.links):
-            if not link.visuals:
+            shapes = self._drawable(link)
+            if not shapes:
                 continue
             frame = sc.add_frame(f"/robot/{link.name}", show_axes=False)
             self._link_frames[i] = frame
-            for k, v in enumerate(link.visuals):
-                self._add_shape(f"/robot/{link.name}/visual_{k}", v)
+            for k, (v, mesh) in enumerate(shapes):
+                self._add_shape(f"/robot/{link.name}/visual_{k}", v, mesh)
         s = self.session.surface
         self._mesh = sc.add_mesh_simple("/object/surface", s.vertices(x), s.faces, color=BAR_BLUE,
                                         flat_shading=False, side="double")
@@ -224,7 +229,44 @@ class GuiApp:
             self._mesh.remove_drag_callback("all")
         self._mesh_pickable = pickable
 
-    def _add_shape(self, name: str, v) -> None:
+    def _drawable(self, link) -> list:
+        """(shape, mesh or None) pairs to draw for a link: its visuals, or its collision shapes
+        when a visual's mesh file cannot be found or read."""
+        for shapes in (link.visuals, link.collisions):
+            out = []
+            for v in shapes:
+                if v.kind.name != "MESH":
+                    out.append((v, None))
+                    continue
+                mesh = self._load_mesh(v)
+                if mesh is None:
+                    break
+                out.append((v, mesh))
+            else:
+                if out:
+                    return out
+        return []
+
+    def _load_mesh(self, v):
+        """The (vertices, faces) of a MESH shape, scaled, or None when the file is missing."""
+        from ..mesh import load_surface_mesh
+        from ..mesh_paths import resolve_mesh_path
+
+        try:
+            path = str(resolve_mesh_path(v.mesh_path, self._robot.source))
+        except FileNotFoundError:
+            return None
+        if path not in self._mesh_cache:
+            try:
+                m = load_surface_mesh(path)
+            except ValueError:
+                return None
+            self._mesh_cache[path] = (np.asarray(m.vertices), np.asarray(m.faces))
+        V, F = self._mesh_cache[path]
+        self.drawn_meshes.append(path)
+        return V * np.asarray(v.mesh_scale), F
+
+    def _add_shape(self, name: str, v, mesh=None) -> None:
         sc = self.server.scene
         T = np.asarray(v.origin)
         pose = dict(wxyz=wxyz_from_matrix(T[:3, :3]), position=T[:3, 3])
@@ -237,7 +279,9 @@ class GuiApp:
             sc.add_cylinder(name, radius=float(size[0]), height=float(size[2]), color=color, **pose)
         elif kind == "SPHERE":
             sc.add_icosphere(name, radius=float(size[0]), color=color, **pose)
-        # MESH shapes would load through pliant.mesh.load_surface_mesh; pliant's YuMi uses none
+        elif kind == "MESH" and mesh is not None:
+            V, F = mesh
+            sc.add_mesh_simple(name, V.astype(np.float32), F.astype(np.uint32), color=color, **pose)
 
     # --- the panel ----------------------------------------------------------------------------
     def _build_panel(self) -> None:

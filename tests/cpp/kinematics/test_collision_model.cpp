@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 #include <set>
 
 namespace pliant {
@@ -73,6 +74,47 @@ TEST(CollisionModel, ContactsWithinAgreeWithAllDistances) {
         EXPECT_NEAR(s.distance.distance, all[s.pair], 1e-15);
       }
       EXPECT_EQ(got, expected) << "q0 " << a << " margin " << margin;
+    }
+  }
+}
+
+TEST(CollisionModel, ClusteredLinksSkipNothingWithinTheMargin) {
+  // links with more spheres than one cluster holds: the cluster skips must still find every
+  // pair and every point contact within the margin
+  const RobotModel m = load_urdf_string(kTwoArms);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-0.15, 0.15), r(0.01, 0.05);
+  std::vector<CollisionSphere> spheres;
+  for (const char* link : {"base", "l2", "ltool", "r2"})
+    for (int k = 0; k < 40; ++k) spheres.push_back({m.link_index(link), Vec3(u(rng), u(rng), u(rng)), r(rng)});
+  const CollisionModel c(m, spheres);
+  RobotData d(m);
+  PlacedSpheres placed;
+  for (double a : {-1.5, 0.0, 0.8, 2.5}) {
+    VecX q(4);
+    q << a, 1.0 - a, -0.5 * a, a;
+    forward_kinematics(m, d, q);
+    VecX all(c.num_pairs());
+    c.distances(d, all);
+    for (double margin : {-0.05, 0.0, 0.03, 0.2}) {
+      std::set<int> expected, got;
+      for (int k = 0; k < c.num_pairs(); ++k)
+        if (all[k] < margin) expected.insert(k);
+      for (const SphereContact& s : c.contacts_within(d, margin)) got.insert(s.pair);
+      EXPECT_EQ(got, expected) << "q0 " << a << " margin " << margin;
+    }
+    c.place(d, placed);
+    for (int t = 0; t < 20; ++t) {
+      const Vec3 p(2 * u(rng), 2 * u(rng) + 0.2, u(rng));
+      std::vector<PointContact> near;
+      c.spheres_near_point(placed, p, 0.02, {}, near);
+      std::set<int> expected, got;
+      for (int s = 0; s < c.num_spheres(); ++s)
+        if ((p - point_position(d, spheres[static_cast<size_t>(s)].link, spheres[static_cast<size_t>(s)].center)).norm() -
+                spheres[static_cast<size_t>(s)].radius < 0.02)
+          expected.insert(s);
+      for (const PointContact& pc : near) got.insert(pc.sphere);
+      EXPECT_EQ(got, expected);
     }
   }
 }
