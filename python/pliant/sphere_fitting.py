@@ -201,7 +201,6 @@ def measure_sphere_fit(surface: TriangleSurface, centers, radii, coverage_tolera
     rng = np.random.default_rng(seed)
     p, _ = surface.sample(samples, rng)
     if len(radii) == 0:
-        gap = np.full(len(p), np.inf)
         return SphereFit(centers, radii, 0.0, 0.0, float("inf"))
     gap = np.full(len(p), np.inf)
     for c, r in zip(centers, radii):
