@@ -216,7 +216,27 @@ def cmd_gui(args) -> int:
     from . import scenes
     from .mesh import load_mesh
 
-    if args.scene == "frame":
+    if args.urdf is None and (args.grasp_links or args.spheres or args.theta0):
+        raise UsageError("--grasp-links, --spheres and --theta0 go with --urdf")
+    if args.urdf is not None:
+        if args.scene != "bar":
+            raise UsageError("--urdf makes a bar scene: the bar held between the --grasp-links")
+        if not args.grasp_links:
+            raise UsageError("--urdf needs --grasp-links LEFT RIGHT: the two links that hold the bar")
+        from .robots import Robot
+
+        robot = Robot.from_urdf(args.urdf, args.spheres)
+        theta0 = None
+        if args.theta0:
+            import numpy as np
+
+            try:
+                theta0 = np.radians([float(v) for v in args.theta0.split(",")])
+            except ValueError:
+                raise UsageError(f"--theta0 must be comma-separated degrees, got {args.theta0!r}") from None
+        scene = scenes.robot_bar(robot, args.grasp_links, theta0=theta0,
+                                 mesh=load_mesh(args.mesh) if args.mesh else None, name=Path(args.urdf).stem)
+    elif args.scene == "frame":
         if args.mesh:
             raise UsageError("--mesh is for the bar scene")
         scene = scenes.yumi_frame()
@@ -276,6 +296,36 @@ def cmd_mesh(args) -> int:
     return meshgen.main(args)
 
 
+def cmd_robot_spheres(args) -> int:
+    from . import sphere_fitting
+
+    if not 0.0 < args.coverage <= 1.0:
+        raise UsageError(f"--coverage must be in (0, 1], got {args.coverage}")
+    if args.tolerance < 0.0 or args.overshoot <= 0.0:
+        raise UsageError("--tolerance must be >= 0 and --overshoot > 0 (metres)")
+    print(f"pliant robot spheres: fitting {args.geometry} geometry of {args.urdf}", flush=True)
+
+    def report(lf):
+        print(f"  {lf.link:24s} {lf.fit.count:4d} spheres  coverage {100 * lf.fit.coverage:6.2f} %  "
+              f"overshoot {1000 * lf.fit.max_overshoot:5.2f} mm", flush=True)
+
+    fit = sphere_fitting.fit_robot_spheres(args.urdf, geometry=args.geometry, coverage=args.coverage,
+                                           coverage_tolerance=args.tolerance, max_overshoot=args.overshoot,
+                                           progress=report)
+    header = Path(args.header).read_text() if args.header else f"fitted to the {args.geometry} geometry of {Path(args.urdf).name}"
+    names = set(fit.links[i].link for i in range(len(fit.links)))
+    for a, b in args.ignore or []:
+        if a not in names or b not in names:
+            raise UsageError(f"--ignore {a} {b}: both links need spheres (links with spheres: {', '.join(sorted(names))})")
+    fit.write(args.out, header=header, ignore=[tuple(p) for p in args.ignore or []])
+    short = [lf.link for lf in fit.links if lf.fit.coverage < args.coverage]
+    print(f"pliant robot spheres: {fit.count} spheres on {len(fit.links)} links written to {args.out}", flush=True)
+    if short:
+        print(f"pliant robot spheres: coverage below {100 * args.coverage:g} % on: {', '.join(short)}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -320,6 +370,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "otherwise.")
     g.add_argument("--scene", choices=("bar", "frame"), default="bar", help="bar (default) or frame")
     g.add_argument("--mesh", metavar="PATH", help="a bar mesh (.msh, .vtu, .mesh) instead of the default")
+    g.add_argument("--urdf", metavar="FILE", help="another robot: a URDF file (its mesh visuals are drawn; "
+                                                   "package:// found as for `pliant robot spheres`)")
+    g.add_argument("--grasp-links", nargs=2, metavar=("LEFT", "RIGHT"), help="with --urdf: the links holding the bar")
+    g.add_argument("--spheres", metavar="FILE", help="with --urdf: its collision-sphere file (default: no "
+                                                     "collision or clearance barriers)")
+    g.add_argument("--theta0", metavar="DEG,...", help="with --urdf: the joint angles (degrees, in the URDF's "
+                                                       "coordinate order) where the bar is gripped")
     g.add_argument("--host", default="127.0.0.1", help="address to serve on (default: %(default)s; "
                                                          "0.0.0.0 exposes the GUI to the network)")
     g.add_argument("--port", type=int, default=8080, help="port (default: %(default)s; the next free one "
@@ -341,6 +398,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     meshgen.add_arguments(m)
     m.set_defaults(func=cmd_mesh)
+
+    rb = sub.add_parser("robot", help="robot descriptions: fit collision spheres to a URDF's link meshes",
+                        description="Tools for robot descriptions.")
+    rsub = rb.add_subparsers(dest="robot_command", metavar="ACTION")
+    rsub.required = True
+    sp = rsub.add_parser("spheres", help="fit collision spheres to every link's meshes",
+                         description="Fit spheres to each link's collision meshes (or visual ones) so that at "
+                                     "least --coverage of every link's surface lies within --tolerance of its "
+                                     "spheres and no sphere reaches more than --overshoot beyond the surface, "
+                                     "with as few spheres as a greedy cover finds; write pliant's sphere file. "
+                                     "package:// paths are searched in ROS_PACKAGE_PATH, PLIANT_PACKAGE_PATH "
+                                     "and the URDF's folders upward. Exit code 1 when a link falls short.")
+    sp.add_argument("urdf", help="the URDF file")
+    sp.add_argument("--out", required=True, metavar="FILE", help="the sphere file to write")
+    sp.add_argument("--geometry", choices=("collision", "visual"), default="collision",
+                    help="fit to collision (default) or visual shapes; either falls back to the other")
+    sp.add_argument("--coverage", type=float, default=0.99, help="fraction of each link's surface (default 0.99)")
+    sp.add_argument("--tolerance", type=float, default=0.005, metavar="M",
+                    help="covered = within this of a sphere (m, default 0.005)")
+    sp.add_argument("--overshoot", type=float, default=0.010, metavar="M",
+                    help="largest reach of a sphere beyond the surface (m, default 0.010)")
+    sp.add_argument("--ignore", nargs=2, action="append", metavar=("LINK_A", "LINK_B"),
+                    help="write an 'ignore LINK_A LINK_B' line (repeatable): never check those two links")
+    sp.add_argument("--header", metavar="FILE", help="text for the file's comment header (default: one line)")
+    sp.set_defaults(func=cmd_robot_spheres)
 
     st = sub.add_parser("stream", help="stream joint targets to the YuMi over EGM (run, sim)",
                         description="Stream joint targets to the YuMi over ABB EGM (run), or simulate the "

@@ -21,6 +21,7 @@ NodeTargets = _ctl.NodeTargets
 CenterlineTarget = _ctl.CenterlineTarget
 JointLimitBarrier = _ctl.JointLimitBarrier
 CollisionBarrier = _ctl.CollisionBarrier
+ClearanceBarrier = _ctl.ClearanceBarrier
 Smoothness = _ctl.Smoothness
 StabilityBarrier = _ctl.StabilityBarrier
 UserTerm = _ctl.UserTerm
@@ -34,7 +35,7 @@ OptimizationResult = _ctl.OptimizationResult
 METHODS = ("lbfgs", "bfgs", "gauss_newton", "ipopt")
 
 __all__ = [
-    "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier",
+    "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
     "Smoothness", "StabilityBarrier", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
     "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "ControllerFailed", "PathLimits", "JointPath",
     "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",
@@ -163,7 +164,8 @@ class Controller:
     """
 
     def __init__(self, scene, method: str = "gauss_newton", centerline: bool = False, terms=(),
-                 joint_limits: bool = True, collisions: bool = True, regularization: float = 1e-6,
+                 joint_limits: bool = True, collisions: bool = True, clearance: bool = True,
+                 regularization: float = 1e-6,
                  path_limits: PathLimits | None = None, lead_time: float = 0.25, clock_rate: float = 1.0,
                  target_tolerance: float = 5e-4, snap_tolerance: float = 2e-3, stability_period: float = 0.05,
                  stability_threshold: float | None = None, idle_wait: float = 0.02, interrupt_after: float = 0.25,
@@ -179,6 +181,8 @@ class Controller:
             extra.append(scene.joint_limit_barrier())
         if collisions and scene.robot.collision is not None:
             extra.append(scene.collision_barrier())
+        if clearance and scene.robot.collision is not None:
+            extra.append(scene.clearance_barrier())
         live_centerline = scene.centerline_target() if centerline else None
         #: the centre-line term's geometry (centers(x), rest_centers) and the last curve set, in a
         #: copy of the controller's own term (which its thread writes)
