@@ -124,7 +124,9 @@ inline void expect_term_gradient_matches_fd(const ObjectiveTerm& t, const VecX& 
   ASSERT_NE(t.value(x, theta), 0.0) << "not active here";
   const VecX gx = term_x_gradient(t, x, theta), gt = term_theta_gradient(t, x, theta);
   ASSERT_GT(gx.norm() + gt.norm(), 0.0) << "zero gradient: not active here";
-  if (t.depends_on_x()) ASSERT_GT(gx.norm(), 0.0) << "x-gradient zero: not active in x here";
+  if (t.depends_on_x()) {
+    ASSERT_GT(gx.norm(), 0.0) << "x-gradient zero: not active in x here";
+  }
   const VecX fd_x = fd_gradient([&](const VecX& y) { return t.value(y, theta); }, x, h);
   const VecX fd_t = fd_gradient([&](const VecX& q) { return t.value(x, q); }, theta, h);
   EXPECT_LT(relative_error(gx, fd_x, 1e-9), tolerance) << "x-gradient\n" << gx.transpose() << "\nfd\n" << fd_x.transpose();
