@@ -209,8 +209,9 @@ def test_wait_settled_raises_for_a_dead_thread_and_is_false_when_not_running(sce
     assert not ctl.wait_settled(5.0)  # not started: False at once, no exception
     assert time.monotonic() - t0 < 1.0 and ctl.error is None
     bad = control.Controller(scene, terms=[Broken()])
+    target = scene.positions[3] + [0, 0, 0.01]  # read before the thread runs on the scene
     bad.start()
-    bad.set_target(3, scene.positions[3] + [0, 0, 0.01])
+    bad.set_target(3, target)
     t0 = time.monotonic()
     with pytest.raises(control.ControllerFailed, match="this term is broken"):
         bad.wait_settled(10.0)

@@ -30,6 +30,16 @@ Vec3 raised(const ShapeScene& scene, Index node, double dz) {
   return scene.positions().segment<3>(3 * node) + Vec3(0.0, 0.0, dz);
 }
 
+// start the controller and ask for the bar's middle node dz (m) higher; returns that target
+// (taken before the start: the running thread then writes the scene)
+Vec3 start_lifting_the_middle(InteractiveController& ctl, const ShapeScene& scene, double dz) {
+  const Index node = middle_node(scene);
+  const Vec3 target = raised(scene, node, dz);
+  ctl.start();
+  ctl.set_target(node, target);
+  return target;
+}
+
 TEST(ShapeScene, TwinIsIndependentAndFollowStaysOnTheBranch) {
   auto scene = bar_scene();
   auto twin = scene->twin();
@@ -92,9 +102,7 @@ TEST(InteractiveController, PublishesAPathWithinItsLimitsAndSettlesOnReachableTa
   ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {}, nullptr, opt);
   EXPECT_FALSE(ctl.wait_settled(0.1));  // not started: never "settled"
-  const Index node = middle_node(*scene);
-  ctl.start();
-  ctl.set_target(node, raised(*scene, node, 0.03));
+  start_lifting_the_middle(ctl, *scene, 0.03);
   const Samples run = sample_until_settled(ctl, 20.0);
   const ControllerState last = run.samples.back();
   EXPECT_EQ(last.status, ControlStatus::CONVERGED) << last.status_text;
@@ -122,9 +130,7 @@ TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
     auto scene = bar_scene(3.0, false);
     ControllerOptions opt = gauss_newton_options();
     InteractiveController ctl(scene, {}, nullptr, opt);
-    ctl.start();
-    const Index node = middle_node(*scene);
-    ctl.set_target(node, raised(*scene, node, 1.0));
+    start_lifting_the_middle(ctl, *scene, 1.0);
     const ControllerState last = sample_until_settled(ctl, 30.0).samples.back();
     EXPECT_EQ(last.status, ControlStatus::BEST_REACHABLE) << last.status_text;
     EXPECT_EQ(last.active_constraint, ActiveConstraint::REACH);
@@ -136,9 +142,7 @@ TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
     ControllerOptions opt = gauss_newton_options();
     auto limits = std::make_shared<JointLimitBarrier>(scene->robot().lower_limits(), scene->robot().upper_limits());
     InteractiveController ctl(scene, {limits}, nullptr, opt);
-    ctl.start();
-    const Index node = middle_node(*scene);
-    ctl.set_target(node, raised(*scene, node, 0.05));
+    start_lifting_the_middle(ctl, *scene, 0.05);
     const ControllerState last = sample_until_settled(ctl, 30.0).samples.back();
     EXPECT_EQ(last.status, ControlStatus::BEST_REACHABLE) << last.status_text;
     EXPECT_EQ(last.active_constraint, ActiveConstraint::JOINT_LIMIT) << last.status_text;
@@ -151,10 +155,8 @@ TEST(InteractiveController, RestoreReturnsToAnEarlierState) {
   auto scene = bar_scene();
   ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {}, nullptr, opt);
-  ctl.start();
   const Index node = middle_node(*scene);
-  const Vec3 first = raised(*scene, node, 0.02);
-  ctl.set_target(node, first);
+  const Vec3 first = start_lifting_the_middle(ctl, *scene, 0.02);
   const ControllerState a = sample_until_settled(ctl, 20.0).samples.back();
   ASSERT_EQ(a.status, ControlStatus::CONVERGED) << a.status_text;
   ctl.set_target(node, first + Vec3(0.0, 0.0, -0.04));
@@ -194,9 +196,7 @@ TEST(InteractiveController, ADeadThreadIsFailedWithItsErrorNotSettled) {
   auto scene = bar_scene();
   ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {std::make_shared<ThrowingTerm>()}, nullptr, opt);
-  ctl.start();
-  const Index node = middle_node(*scene);
-  ctl.set_target(node, raised(*scene, node, 0.02));
+  start_lifting_the_middle(ctl, *scene, 0.02);
   const auto t0 = std::chrono::steady_clock::now();
   EXPECT_FALSE(ctl.wait_settled(10.0));
   // it returned because the thread died, not at the timeout
@@ -223,10 +223,7 @@ TEST(InteractiveController, AControllerMadeWhileAnotherRunsStartsWhereThatOneSto
   auto scene = bar_scene();
   ControllerOptions opt = gauss_newton_options();
   InteractiveController first(scene, {}, nullptr, opt);
-  first.start();
-  const Index node = middle_node(*scene);
-  const Vec3 target = raised(*scene, node, 0.02);
-  first.set_target(node, target);
+  const Vec3 target = start_lifting_the_middle(first, *scene, 0.02);
   std::this_thread::sleep_for(std::chrono::milliseconds(20));  // let it work on the scene meanwhile
   opt.optimizer.method = OptimizerMethod::LBFGS;
   InteractiveController second(scene, {}, nullptr, opt);
@@ -237,7 +234,7 @@ TEST(InteractiveController, AControllerMadeWhileAnotherRunsStartsWhereThatOneSto
   second.start();
   EXPECT_EQ(second.state().theta, last.theta);
   EXPECT_EQ(second.state().x, last.x);
-  second.set_target(node, target);
+  second.set_target(middle_node(*scene), target);
   EXPECT_TRUE(second.wait_settled(20.0));
   EXPECT_LE(second.state().error, opt.target_tolerance);
   second.stop();
