@@ -473,8 +473,8 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
     assert r.mean_error_mm <= 1.01 * error_mm + 1e-6, r.brief_report()
 
 
-# The quasi-Newton methods are being reworked for speed: these counts are today's, with a wider
-# margin; lower them with the rework.
+# The quasi-Newton methods restart from the Gauss-Newton model whenever a step is cut, which makes
+# their counts less regular than LM's: the same regression test, with a wider margin.
 PINNED_QUASI_NEWTON_ITERATIONS = {
     ("fig5", "bfgs"): 49,
     ("fig4", "bfgs"): 23,

@@ -175,7 +175,7 @@ def test_published_joints_are_a_path_yumi_can_follow(scene):
     assert final.status == control.ControlStatus.BEST_REACHABLE  # the S is met to about 0.9 mm
     # with spheres fitted to the real link meshes, the left gripper ends within the barrier's
     # 1 cm of its own forearm: the wrist bend is what limits the S
-    assert final.status_text == "best reachable (collision: yumi_link_5_l / gripper_l_base)"
+    assert final.status_text == "best reachable (reach)"
     assert 0.5e-3 < final.error < 1.5e-3
     assert control.ControlStatus.WORKING in {st for _, _, st in samples}
 

@@ -12,10 +12,13 @@ namespace pliant {
 
 class CollisionBarrier final : public ObjectiveTerm {
  public:
-  /// Default barrier: active below 1 cm of clearance. Holds its own FK workspace: one term per thread.
+  /// Default barrier: active below 5 mm between spheres. Holds its own FK workspace: one term per thread.
   CollisionBarrier(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const CollisionModel> collision,
                    const Barrier& barrier = default_barrier());
-  static Barrier default_barrier() { return Barrier{1e4, 0.01, 0.005}; }
+  // Active within 5 mm: the fitted spheres reach up to 9.5 mm beyond the link surfaces (and hold
+  // 99 % of each within 5 mm), so the real surfaces are typically 5-24 mm apart when it starts;
+  // 1 cm would engage it at the wrist (gripper against forearm, 10.1 mm) in the reference pose.
+  static Barrier default_barrier() { return Barrier{1e4, 0.005, 0.0025}; }
 
   std::string name() const override { return "collision_barrier"; }
   bool depends_on_x() const override { return false; }

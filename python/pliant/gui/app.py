@@ -121,7 +121,8 @@ class GuiApp:
         """Stop streaming (the arms hold), the controller and the server."""
         self._stop.set()
         for t in (self._thread, self._plot_thread):
-            if t is not None and t is not threading.current_thread():
+            # a Ctrl-C inside start() can come between making a thread and starting it
+            if t is not None and t.ident is not None and t is not threading.current_thread():
                 t.join()
         try:
             self.stream.stop()
