@@ -5,6 +5,8 @@
 #include <pliant/mesh/tet_mesh.hpp>
 
 #include <sstream>
+#include <stdexcept>
+#include <string>
 
 namespace pliant::bindings {
 
@@ -14,6 +16,19 @@ void bind_mesh(nb::module_& m) {
                       "Validated on construction: finite coordinates, indices in range, every element\n"
                       "positively oriented (det[b-a, c-a, d-a] > 0) and non-degenerate, every node used.\n"
                       "A violation raises ValueError naming the node or element.")
+      // Eigen's caster would truncate float indices (T + 0.7 -> T): refuse any non-integer array
+      // first, and hand integer ones on to the constructor below
+      .def(
+          "__init__",
+          [](TetMesh*, nb::handle, nb::ndarray<nb::ro> tets) {
+            const auto code = static_cast<nb::dlpack::dtype_code>(tets.dtype().code);
+            if (code == nb::dlpack::dtype_code::Int || code == nb::dlpack::dtype_code::UInt) throw nb::next_overload();
+            throw std::invalid_argument(
+                std::string("TetMesh: tets must be integer node indices (m, 4), got an array of ") +
+                (code == nb::dlpack::dtype_code::Bool ? "booleans" : "floating-point numbers") +
+                ": indices are not rounded or truncated here (use .astype(int) on whole values)");
+          },
+          "rest_positions"_a, "tets"_a)
       .def(nb::init<ConstRef<MatX3>, ConstRef<MatX4i>>(), "rest_positions"_a, "tets"_a,
            "rest_positions: (n, 3) float64, metres. tets: (m, 4) int64 node indices.")
       .def_prop_ro("num_nodes", &TetMesh::num_nodes)

@@ -351,3 +351,12 @@ def test_solve_refuses_a_configuration_outside_the_joint_limits():
     with pytest.raises(ValueError, match=r"theta\[3\] \(yumi_joint_3_l\) = 10 rad is outside its limits"):
         scene.core.solve(theta)
     np.testing.assert_array_equal(scene.positions, x)
+
+
+def test_tet_indices_must_be_integers():
+    bar = pliant.default_bar()
+    X, T = np.asarray(bar.rest_positions), np.asarray(bar.tets)
+    for bad in (T + 0.7, T.astype(np.float64), T.astype(bool)):
+        with pytest.raises(ValueError, match="tets must be integer node indices"):
+            pliant.TetMesh(X, bad)  # was: T + 0.7 silently truncated to T
+    assert pliant.TetMesh(X, T.astype(np.int32)).num_tets == bar.num_tets
