@@ -360,3 +360,37 @@ def test_tet_indices_must_be_integers():
         with pytest.raises(ValueError, match="tets must be integer node indices"):
             pliant.TetMesh(X, bad)  # was: T + 0.7 silently truncated to T
     assert pliant.TetMesh(X, T.astype(np.int32)).num_tets == bar.num_tets
+
+
+def _tetra_stl(path, binary=True, cut=0, closed=True, nan=False):
+    import struct
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 0.01
+    F = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    if binary:
+        data = b"pliant test" + b" " * 69 + struct.pack("<I", len(F))
+        for f in F:
+            data += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *V[i]) for i in f) + b"\0\0"
+        path.write_bytes(data[: len(data) - cut])
+    else:
+        lines = ["solid t"]
+        for k, f in enumerate(F):
+            verts = [f"vertex {'nan' if nan and k == 0 else V[i][0]} {V[i][1]} {V[i][2]}" for i in f]
+            lines += ["facet normal 0 0 0", "outer loop", *verts, "endloop", "endfacet"]
+        path.write_text("\n".join(lines + (["endsolid t"] if closed else [])) + "\n")
+    return path
+
+
+def test_surface_meshes_that_are_truncated_or_not_finite_are_refused(tmp_path):
+    assert pliant.load_surface_mesh(str(_tetra_stl(tmp_path / "a.stl"))).faces.shape == (4, 3)
+    assert pliant.load_surface_mesh(str(_tetra_stl(tmp_path / "b.stl", binary=False))).faces.shape == (4, 3)
+    with pytest.raises(ValueError, match="c.stl' is a binary STL of 254 bytes, but its header declares 4 triangles"):
+        pliant.load_surface_mesh(str(_tetra_stl(tmp_path / "c.stl", cut=30)))
+    with pytest.raises(ValueError, match="without its closing 'endsolid'"):
+        pliant.load_surface_mesh(str(_tetra_stl(tmp_path / "d.stl", binary=False, closed=False)))
+    with pytest.raises(ValueError, match="e.stl': vertex \\d+ has a coordinate that is not finite"):
+        pliant.load_surface_mesh(str(_tetra_stl(tmp_path / "e.stl", binary=False, nan=True)))
+    obj = tmp_path / "f.obj"
+    obj.write_text("v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(ValueError, match="f.obj': vertex \\d+ has a coordinate that is not finite"):
+        pliant.load_surface_mesh(str(obj))

@@ -9,6 +9,10 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <string>
 #include <vector>
 
 namespace pliant {
@@ -33,9 +37,43 @@ void collect(const aiScene* scene, const aiNode* node, const aiMatrix4x4& parent
   for (unsigned c = 0; c < node->mNumChildren; ++c) collect(scene, node->mChildren[c], T, verts, faces);
 }
 
+// assimp reads what it can of a truncated STL: check the file's own size rules first. A binary STL
+// is an 80-byte header, a triangle count n and n 50-byte records; an ASCII one ends with endsolid.
+void check_stl_complete(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) return;  // assimp reports unreadable files itself
+  const auto size = static_cast<long long>(in.tellg());
+  std::string head(static_cast<size_t>(std::min<long long>(size, 84)), '\0');
+  in.seekg(0);
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  long long declared = -1;
+  if (size >= 84) {
+    std::uint32_t n = 0;
+    std::memcpy(&n, head.data() + 80, 4);
+    declared = 84 + 50LL * n;
+    if (declared == size) return;  // binary and complete (even one whose header says "solid")
+  }
+  const auto first = head.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos || head.compare(first, 5, "solid") != 0) {
+    throw_invalid("load_surface_mesh: '", path, "' is a binary STL of ", size, " bytes, but its header declares ",
+                  size >= 84 ? (declared - 84) / 50 : 0, " triangles (", declared, " bytes): truncated or corrupt");
+  }
+  const long long tail = std::min<long long>(size, 4096);
+  std::string end(static_cast<size_t>(tail), '\0');
+  in.seekg(size - tail);
+  in.read(end.data(), static_cast<std::streamsize>(tail));
+  if (end.find("endsolid") == std::string::npos)
+    throw_invalid("load_surface_mesh: '", path, "' is an ASCII STL without its closing 'endsolid': truncated?");
+}
+
 }  // namespace
 
 SurfaceMesh load_surface_mesh(const std::string& path) {
+  {
+    std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : "";
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
+    if (ext == ".stl") check_stl_complete(path);
+  }
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(
       path, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType);
@@ -52,6 +90,9 @@ SurfaceMesh load_surface_mesh(const std::string& path) {
   if (ext == ".dae") aiMatrix4x4::RotationX(static_cast<ai_real>(M_PI / 2), root);
   collect(scene, scene->mRootNode, root, verts, faces);
   if (faces.empty()) throw_invalid("load_surface_mesh: '", path, "' contains no triangles");
+  for (size_t i = 0; i < verts.size(); ++i)
+    if (!verts[i].allFinite())
+      throw_invalid("load_surface_mesh: '", path, "': vertex ", i, " has a coordinate that is not finite");
   SurfaceMesh out;
   out.vertices.resize(static_cast<Index>(verts.size()), 3);
   for (size_t i = 0; i < verts.size(); ++i) out.vertices.row(static_cast<Index>(i)) = verts[i].transpose();
