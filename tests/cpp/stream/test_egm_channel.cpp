@@ -294,14 +294,18 @@ TEST(EgmChannel, LateDatagramsAreNeverTakenForARestart) {
 
 TEST(EgmChannel, ABurstOfStaleDatagramsIsNoRestart) {
   // consecutive stale datagrams arriving at once: consistent, but not spread in time as a
-  // controller sends them (a stalled test thread could spread them: then try again)
-  for (int attempt = 0; attempt < 3; ++attempt) {
+  // controller sends them. A restart needs restart_confirmation messages spread over at least half
+  // their cycles; a burst sent within a quarter of that must never be one. (A stalled test thread
+  // could spread the sends further: then try again.)
+  for (int attempt = 0; attempt < 20; ++attempt) {
     Manual m;
+    const auto& config = m.ch.config();
+    const auto burst_limit = std::chrono::duration<double>(0.25 * (config.restart_confirmation - 1) * config.cycle_time);
     std::uint32_t seq = m.establish(200, home());
     for (int k = 0; k < 40; ++k) ASSERT_TRUE(m.exchange(seq++, home()));
     const auto t0 = std::chrono::steady_clock::now();
     for (std::uint32_t k = 0; k < 8; ++k) m.ctrl.send(robot_message(seq - 30 + k, home()), m.ch.port());
-    if (std::chrono::steady_clock::now() - t0 > std::chrono::milliseconds(5)) continue;
+    if (std::chrono::steady_clock::now() - t0 > burst_limit) continue;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
     m.ch.service(0.1);
     EXPECT_TRUE(m.ctrl.silent());
@@ -309,7 +313,7 @@ TEST(EgmChannel, ABurstOfStaleDatagramsIsNoRestart) {
     EXPECT_EQ(m.snap().counters.late, 8u);
     return;
   }
-  GTEST_SKIP() << "this machine never sent 8 datagrams within 5 ms";
+  ADD_FAILURE() << "in 20 attempts this machine never sent 8 datagrams within a quarter of the restart spread";
 }
 
 TEST(EgmChannel, ARestartNeedsConsecutiveMessagesOfTheNewSequence) {
