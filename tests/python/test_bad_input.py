@@ -96,24 +96,8 @@ def load(tmp_path, text, name="s.yaml"):
     return sequence.load_sequence(path)
 
 
-@pytest.mark.parametrize("text, line, words", [
-    ("name: !!python/object/apply:os.system ['true']\nsteps: [{at: 0, note: x}]\n", 1, "unsupported YAML tag"),
-    ("steps:\n  - at: !seconds 3\n    note: x\n", 2, "'!seconds'"),
-    ("steps: [{at: 0, note: x}]\nduration: 3\nduration: 4\n", 3, "duplicate key 'duration'"),
-    ("steps:\n  - at: 0\n    at: 1\n", 3, "duplicate key 'at'"),
-    ("stream: sim\nsteps: [{at: 0, note: x}]\n", 1, "pliant pose --stream"),
-    ("name: ../escaped\nsteps: [{at: 0, note: x}]\n", 1, "file name"),
-    ("name: a/b\nsteps: [{at: 0, note: x}]\n", 1, "file name"),
-    ("optimizer: {max_step: -1}\nsteps: [{at: 0, note: x}]\n", 1, "max_step"),
-    ("optimizer: {max_iterations: many}\nsteps: [{at: 0, note: x}]\n", 1, "max_iterations"),
-    ("a: &a [*a]\nsteps: [{at: 0, note: x}]\n", 1, "recursive"),
-])
-def test_sequence_errors_name_file_and_line(tmp_path, text, line, words):
-    with pytest.raises(sequence.SequenceError) as e:
-        load(tmp_path, text)
-    msg = str(e.value)
-    assert msg.startswith(f"{tmp_path / 's.yaml'}:{line}:"), msg
-    assert words in msg, msg
+# (the YAML errors with their lines: tags, duplicate keys, stream:, names, optimizer options,
+# recursive aliases are in test_sequence.py's table of bad files)
 
 
 def alias_bomb(levels=12):

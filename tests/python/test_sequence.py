@@ -40,6 +40,16 @@ def test_shipped_sequences_parse():
     ("steps: [\n", 2, "malformed YAML"),
     ("duration: 1\nsteps:\n  - at: 5\n", 1, "ends before the last step"),
     ("name: x\n", 1, "missing key 'steps'"),
+    ("name: !!python/object/apply:os.system ['true']\nsteps: [{at: 0, note: x}]\n", 1, "unsupported YAML tag"),
+    ("steps:\n  - at: !seconds 3\n    note: x\n", 2, "'!seconds'"),
+    ("steps: [{at: 0, note: x}]\nduration: 3\nduration: 4\n", 3, "duplicate key 'duration'"),
+    ("steps:\n  - at: 0\n    at: 1\n", 3, "duplicate key 'at'"),
+    ("stream: sim\nsteps: [{at: 0, note: x}]\n", 1, "pliant pose --stream"),
+    ("name: ../escaped\nsteps: [{at: 0, note: x}]\n", 1, "file name"),
+    ("name: a/b\nsteps: [{at: 0, note: x}]\n", 1, "file name"),
+    ("optimizer: {max_step: -1}\nsteps: [{at: 0, note: x}]\n", 1, "max_step"),
+    ("optimizer: {max_iterations: many}\nsteps: [{at: 0, note: x}]\n", 1, "max_iterations"),
+    ("a: &a [*a]\nsteps: [{at: 0, note: x}]\n", 1, "recursive"),
 ])
 def test_bad_files_name_the_line_and_key(tmp_path, text, line, fragment):
     with pytest.raises(sequence.SequenceError) as info:
