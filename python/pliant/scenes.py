@@ -12,7 +12,7 @@ import numpy as np
 
 from . import control, export, robots
 from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
-from .statics import ANCHOR_SLIP_TOLERANCE, Material, StaticsOptions, STANDARD_GRAVITY
+from .statics import Material, StaticsOptions, STANDARD_GRAVITY, object_weight, weight_floor_stiffness
 
 __all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "robot_bar", "place_mesh", "grip_stiffness"]
 
@@ -23,9 +23,8 @@ def grip_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY, 
     of its gripper under the bar's weight and within 0.04 mm while the bar is bent into a strong S
     (Fig. 5), while Newton's matrix stays well conditioned (a node's own stiffness is about E h);
     the weight floor holds the grips of a very soft object (E of a few Pa) just as tightly."""
-    weight = material.density * mesh.total_volume * float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
-    n = mesh.num_nodes if gripped_nodes is None else max(1, int(gripped_nodes))
-    return max(30.0 * material.youngs_modulus * mesh.mean_edge_length, weight / (n * ANCHOR_SLIP_TOLERANCE))
+    return max(30.0 * material.youngs_modulus * mesh.mean_edge_length,
+               weight_floor_stiffness(mesh, material, gravity, gripped_nodes))
 
 
 def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
@@ -188,7 +187,7 @@ class Scene:
                 clearance, clearance_link = float(dist), self.robot.link_names[link]
         else:
             d, a, b = float("inf"), "", ""
-        weight = float(self.material.density * self.mesh.total_volume * np.linalg.norm(self.gravity))
+        weight = object_weight(self.mesh, self.material, self.gravity)
         return ValidationReport(
             residual_force=float(np.max(np.linalg.norm(forces, axis=1))),
             weight=weight,

@@ -61,9 +61,21 @@ def default_anchor_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD
     nodes moves them by ANCHOR_SLIP_TOLERANCE (the most loaded node a few times more: 3.4 um on the
     default bar at E = 1 Pa, against metres without the floor).
     """
-    weight = material.density * mesh.total_volume * float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
-    n = mesh.num_nodes if anchored_nodes is None else max(1, int(anchored_nodes))
-    return max(10.0 * material.youngs_modulus * mesh.mean_edge_length, weight / (n * ANCHOR_SLIP_TOLERANCE))
+    return max(10.0 * material.youngs_modulus * mesh.mean_edge_length,
+               weight_floor_stiffness(mesh, material, gravity, anchored_nodes))
+
+
+def object_weight(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY) -> float:
+    """The object's weight (N)."""
+    return material.density * mesh.total_volume * float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
+
+
+def weight_floor_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY,
+                           held_nodes: int | None = None) -> float:
+    """W / (n * ANCHOR_SLIP_TOLERANCE) (N/m): the spring stiffness at which the whole weight,
+    shared evenly by n held nodes (default: all nodes), moves them by the tolerance."""
+    n = mesh.num_nodes if held_nodes is None else max(1, int(held_nodes))
+    return object_weight(mesh, material, gravity) / (n * ANCHOR_SLIP_TOLERANCE)
 
 
 class ElasticBody:

@@ -96,7 +96,7 @@ StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
   VecX predicted;
   if (solved_ && theta != theta_ && solver_->has_exact_factorization() && grips_.theta() == theta_ &&
       solver_->positions() == x_) {
-    predicted = x_ + solver_->solve_with_hessian(grips_.force_theta_jacobian() * (theta - theta_)).col(0);
+    predicted = first_order_prediction(theta);
     if (!predicted.allFinite() || !problem_->is_admissible(predicted, nullptr)) predicted.resize(0);
   }
   grips_.set_theta(theta);
@@ -114,6 +114,11 @@ StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
     restore_state(theta_, x_);
   }
   return s;
+}
+
+VecX ShapeScene::first_order_prediction(const VecX& theta) const {
+  // dx = H^-1 dF/dtheta dtheta with the factorization held at the current state
+  return x_ + solver_->solve_with_hessian(grips_.force_theta_jacobian() * (theta - theta_)).col(0);
 }
 
 void ShapeScene::set_state(ConstRef<VecX> theta, ConstRef<VecX> x) {
@@ -156,10 +161,7 @@ PathStepSummary ShapeScene::follow(ConstRef<VecX> theta, double max_piece) {
   }
   for (int k = 1; k <= pieces; ++k) {
     const VecX t = k == pieces ? VecX(theta) : VecX(start + delta * (static_cast<double>(k) / pieces));
-    // predictor: dx = H^-1 dF/dtheta dtheta with the factorization held at the current state
-    VecX predicted = x_;
-    if (solver_->factorize_exact_hessian())
-      predicted += solver_->solve_with_hessian(grips_.force_theta_jacobian() * (t - theta_)).col(0);
+    const VecX predicted = solver_->factorize_exact_hessian() ? first_order_prediction(t) : x_;
     const VecX theta_before = theta_, x_before = x_;
     grips_.set_theta(t);
     StaticsSummary s;

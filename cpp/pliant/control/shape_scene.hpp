@@ -148,6 +148,8 @@ class ShapeScene {
   };
   void ensure_built();
   StaticsSummary solve_from_state(const VecX& theta);
+  /// x + (dx/dtheta)(theta - theta_). @pre the exact factorization at the current state is held.
+  VecX first_order_prediction(const VecX& theta) const;
   void restore_state(const VecX& theta, const VecX& x);
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const TetMesh> mesh_;
