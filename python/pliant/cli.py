@@ -200,6 +200,11 @@ def cmd_pose(args) -> int:
         raise
     e = "-" if r.final_error != r.final_error else f"{r.final_error * 1e3:.3f} mm"
     print(f"  final: {r.final_status}, error {e}, peak joint speed {r.peak_speed_ratio():.2f} of its limit")
+    if r.streamed:
+        worst = max(a["max_step_ratio"] for a in r.streamed.values())
+        bad = sum(a["step_violations"] + a["limit_violations"] for a in r.streamed.values())
+        print(f"  streamed: the simulated controller's largest step {worst:.3f} of one cycle's allowed motion, "
+              f"{bad} violations")
     print(f"  wrote joints.csv, error.csv, final.npz, final.vtu, error.png, joints.png in {out}/")
     return EXIT_OK
 

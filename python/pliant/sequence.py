@@ -359,6 +359,10 @@ class SequenceResult:
     margins: np.ndarray = None   #: (k,) stability margin (1/s^2)
     snaps: np.ndarray = None     #: (k,) snap-throughs detected so far
     path_limits: object = None   #: the controller's PathLimits (velocity rad/s, acceleration rad/s^2)
+    #: streaming to the simulated controller: what it judged of the references it received, per
+    #: arm: max_step_ratio (largest step over one cycle's allowed motion, <= 1 safe),
+    #: step_violations, limit_violations, max_velocity ((7,) rad/s, over its own 4 ms cycles)
+    streamed: dict | None = None
 
     @property
     def final_status(self) -> str:
@@ -444,7 +448,8 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
     else:
         link = contextlib.nullcontext((_stream.EgmStreamer(controller_address=stream).start(), None))
     next_sample = 0.0
-    with link as (streamer, _sim):
+    streamed = None
+    with link as (streamer, sim):
         try:
             if streamer is not None:
                 if not streamer.wait_for_session(timeout=30.0):
@@ -490,6 +495,11 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
         finally:
             if streamer is not None and stream != "sim":
                 streamer.stop()
+            if sim is not None:  # judged on the controller's own clock, not this loop's sampling
+                stats = sim.statistics()
+                streamed = {arm: {k: stats[arm][k] for k in ("max_step_ratio", "step_violations",
+                                                           "limit_violations", "max_velocity")}
+                            for arm in ("left", "right") if arm in stats}
     if measured:
         with open(out / "streamed.csv", "w", newline="") as f:
             w = csv.writer(f)
@@ -502,7 +512,7 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
     pick = lambda a: [v for v, k in zip(a, keep) if k]  # noqa: E731
     res = SequenceResult(out, np.array(pick(times)), np.array(pick(thetas)), np.array(pick(errors)),
                          np.array(pick(editing)), float(errors[-1]), scene, pick(statuses), np.array(pick(margins)),
-                         np.array(pick(snaps)), ctl.path_limits)
+                         np.array(pick(snaps)), ctl.path_limits, streamed)
     _write_results(seq, res, ctl, edit_windows)
     return res
 

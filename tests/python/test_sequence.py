@@ -131,15 +131,20 @@ def test_run_streams_to_the_simulated_controller(tmp_path):
     assert rows[0][1] == "yumi_joint_1_l_commanded_rad" and rows[0][15] == "yumi_joint_1_l_measured_rad"
     data = np.array([[float(v) for v in r] for r in rows[1:]])
     assert data.shape[1] == 29 and len(data) > 10
-    t, commanded, measured = data[:, 0], data[:, 1:15], data[:, 15:]
+    commanded, measured = data[:, 1:15], data[:, 15:]
     assert np.all(np.isfinite(commanded)) and np.all(np.isfinite(measured))  # the session started first
     # the simulated robot started where the scene was, and ended where the published path ended
     np.testing.assert_allclose(commanded[0], res.thetas[0], atol=1e-9)
     np.testing.assert_allclose(commanded[-1], res.thetas[-1], atol=1e-9)
     assert np.abs(measured[-1] - res.thetas[-1]).max() < 1e-6
-    # what the controller received moved within the streamer's (= the path's) speed limits
-    v = np.abs(np.diff(commanded, axis=0)) / np.diff(t)[:, None]
-    assert np.all(v <= res.path_limits.max_velocity * 1.05)
+    # what the controller received moved within the streamer's (= the path's) speed limits, as the
+    # simulated controller judged it over its own 4 ms cycles (the differences of streamed.csv's
+    # samples divide by this loop's sampling times, whose jitter is no speed of the arm)
+    assert set(res.streamed) == {"left", "right"}
+    for arm in res.streamed.values():
+        assert arm["max_step_ratio"] <= 1.0 + 1e-6 and arm["step_violations"] == 0 and arm["limit_violations"] == 0
+    peak = np.concatenate([res.streamed["left"]["max_velocity"], res.streamed["right"]["max_velocity"]])
+    assert np.all(peak <= res.path_limits.max_velocity * (1 + 1e-6)) and np.max(peak) > 0
     lo, hi = res.scene.robot.lower_limits, res.scene.robot.upper_limits
     assert np.all(measured >= lo - 1e-9) and np.all(measured <= hi + 1e-9)
 
