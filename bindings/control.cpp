@@ -504,16 +504,18 @@ void bind_control(nb::module_& m) {
       .def_prop_ro("word", [](ActiveConstraint c) { return to_string(c); });
 
   nb::class_<ControllerState>(m, "ControllerState")
-      .def_ro("theta", &ControllerState::theta, "published joints (rad): the path the robot follows")
-      .def_ro("velocity", &ControllerState::velocity, "rad/s of the path's last cycle")
-      .def_ro("goal", &ControllerState::goal, "the optimizer's point, where the path is heading (rad)")
+      .def_ro("theta", &ControllerState::theta,
+              "published joints (rad): the sample of the path (the path the robot follows) where x was solved")
+      .def_ro("velocity", &ControllerState::velocity, "rad/s of the path at that sample")
+      .def_ro("goal", &ControllerState::goal,
+              "where the path heads (rad): the optimizer's point, or the next point of a restore's way back")
       .def_prop_ro("x", [](const ControllerState& s) { return to_positions(s.x); }, "(n, 3) m, equilibrium along the path")
       .def_ro("error", &ControllerState::error, "mean target error (m) at x")
       .def_ro("objective", &ControllerState::objective)
       .def_ro("stability_margin", &ControllerState::stability_margin, "softest-mode eigenvalue at x (1/s^2)")
       .def_ro("iterations", &ControllerState::iterations)
       .def_ro("statics_solves", &ControllerState::statics_solves)
-      .def_ro("time", &ControllerState::time, "controller seconds of this path sample")
+      .def_ro("time", &ControllerState::time, "controller seconds at which the path was at theta")
       .def_ro("status", &ControllerState::status)
       .def_ro("active_constraint", &ControllerState::active_constraint)
       .def_ro("status_text", &ControllerState::status_text)
@@ -526,7 +528,11 @@ void bind_control(nb::module_& m) {
       .def_ro("last_snap_size", &ControllerState::last_snap_size, "m")
       .def_ro("path_failures", &ControllerState::path_failures)
       .def_ro("retraced_returns", &ControllerState::retraced_returns,
-              "restores that retraced the robot's path because the straight way would snap");
+              "restores that retraced the robot's path because the straight way would snap")
+      .def_ro("unplanned_returns", &ControllerState::unplanned_returns,
+              "restores for which no simulated way back ended on the state returned to")
+      .def_ro("planning", &ControllerState::planning,
+              "a restore's way back is being planned (the path holds meanwhile)");
 
   nb::class_<PyInteractiveController>(m, "InteractiveController",
                                       "Optimizer iterations in a background C++ thread while targets change.")

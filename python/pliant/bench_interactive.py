@@ -14,7 +14,8 @@ robot at rest). Per edit it reports:
   perturbed starts, the best kept) for comparison;
 - the peak joint speed of the published path over its limit;
 - the smallest stability margin (softest-mode eigenvalue, 1/s^2) while it settled;
-- for undo and redo, the difference from the error of the state returned to.
+- for undo and redo, the difference from the error of the state returned to, and the largest node
+  distance from that state's shape (the object can meet the targets on another equilibrium).
 
 Targets on a 2-core machine: every edit settles within 1 s; peak speed / limit <= 1; undo returns
 to the earlier error within 0.1 mm; the interactive error within 10 % (or 0.5 mm) of the offline one.
@@ -42,6 +43,7 @@ COLUMNS = [
     ("peak_speed_ratio", "speed/limit", "{:.3f}"),
     ("min_margin", "min margin 1/s^2", "{:.0f}"),
     ("returned_mm", "undo/redo diff mm", "{:.3f}"),
+    ("returned_x_mm", "undo/redo shape diff mm", "{:.3f}"),
 ]
 
 
@@ -156,34 +158,42 @@ def run_once(offline: bool = True) -> list[dict]:
     session = ShapingSession(scene)
     limits = session.path_limits
     rows = []
-    # the error of the state each undo / redo should return to, mirroring the session's stacks
-    undo_errors, redo_errors = [], []
+    # the (error, shape) of the state each undo / redo should return to, mirroring the session's stacks
+    undo_states, redo_states = [], []
     try:
-        last = _settle(session, limits)["error_mm"]
+        first = _settle(session, limits)
+        last = (first["error_mm"], first["x"])
         for name, act in _script(session):
             act(session)
             row = _settle(session, limits)
             row["edit"] = name
-            expected = float("nan")
+            expected = None
             if name.endswith("undo") or name.startswith("undo"):
-                expected = undo_errors.pop()
-                redo_errors.append(last)
+                expected = undo_states.pop()
+                redo_states.append(last)
             elif name.endswith("redo"):
-                expected = redo_errors.pop()
-                undo_errors.append(last)
+                expected = redo_states.pop()
+                undo_states.append(last)
             else:
-                undo_errors.append(last)
-                redo_errors.clear()
-            row["returned_mm"] = abs(row["error_mm"] - expected)
+                undo_states.append(last)
+                redo_states.clear()
+            row["returned_mm"] = abs(row["error_mm"] - expected[0]) if expected else float("nan")
+            row["returned_x_mm"] = (float(np.max(np.linalg.norm(row["x"] - expected[1], axis=1))) * 1e3
+                                    if expected else float("nan"))
             if offline:
                 row["offline_error_mm"] = _offline_error(offline_scene, x0, session, row["theta"], row["x"]) * 1e3
             else:
                 row["offline_error_mm"] = float("nan")
             rows.append(row)
-            last = row["error_mm"]
+            last = (row["error_mm"], row["x"])
     finally:
         session.close()
     return rows
+
+
+def _worst(col: list[dict], key: str) -> float:
+    values = [c[key] for c in col]
+    return float(np.nanmax(values)) if any(np.isfinite(v) for v in values) else float("nan")
 
 
 def run(repeats: int = 3, offline: bool = True) -> list[dict]:
@@ -201,8 +211,8 @@ def run(repeats: int = 3, offline: bool = True) -> list[dict]:
             "status": first["status"],
             "peak_speed_ratio": max(c["peak_speed_ratio"] for c in col),
             "min_margin": min(c["min_margin"] for c in col),
-            "returned_mm": (float(np.nanmax([c["returned_mm"] for c in col]))
-                            if any(np.isfinite(c["returned_mm"]) for c in col) else float("nan")),
+            "returned_mm": _worst(col, "returned_mm"),
+            "returned_x_mm": _worst(col, "returned_x_mm"),
         })
     return out
 
@@ -213,6 +223,7 @@ def verdicts(rows: list[dict]) -> list[str]:
     worst_settle = max(settle) if all(np.isfinite(settle)) else float("inf")  # inf: an edit never settled
     speed = max(r["peak_speed_ratio"] for r in rows)
     undo = [r["returned_mm"] for r in rows if np.isfinite(r["returned_mm"])]
+    shape = [r["returned_x_mm"] for r in rows if np.isfinite(r.get("returned_x_mm", float("nan")))]
     gaps = []
     for r in rows:
         if np.isfinite(r["offline_error_mm"]) and np.isfinite(r["error_mm"]):
@@ -227,6 +238,9 @@ def verdicts(rows: list[dict]) -> list[str]:
     if undo:
         lines.append(f"undo/redo return to the earlier error within 0.1 mm: worst {max(undo):.3f} mm -> "
                      f"{'met' if max(undo) <= 0.1 else 'NOT met'}")
+    if shape:
+        lines.append(f"undo/redo return to the earlier shape within 0.1 mm: worst {max(shape):.3f} mm -> "
+                     f"{'met' if max(shape) <= 0.1 else 'NOT met'}")
     if gaps:
         bad = [g for g in gaps if g[0] > g[1]]
         worst = max(gaps, key=lambda g: g[0] - g[1])

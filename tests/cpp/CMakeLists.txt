@@ -25,6 +25,7 @@ add_executable(pliant_tests
   kinematics/test_collision_model.cpp
   control/test_control_terms.cpp
   control/test_joint_path.cpp
+  control/test_path_runner.cpp
   control/test_objective_derivatives.cpp
   control/test_scene_sensitivity.cpp
   control/test_optimizers.cpp

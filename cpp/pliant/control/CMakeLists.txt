@@ -15,4 +15,5 @@ target_sources(pliant_core PRIVATE
   optimizer.hpp optimizer.cpp
   ipopt_optimizer.hpp ipopt_optimizer.cpp
   joint_path.hpp joint_path.cpp
+  path_runner.hpp path_runner.cpp
   interactive_controller.hpp interactive_controller.cpp)

@@ -4,11 +4,13 @@
 #include <pliant/common/timer.hpp>
 #include <pliant/control/collision_barrier.hpp>
 #include <pliant/control/joint_limit_barrier.hpp>
+#include <pliant/control/path_runner.hpp>
 #include <pliant/control/stability_barrier.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <limits>
 #include <sstream>
 
@@ -302,40 +304,55 @@ void InteractiveController::classify(ControllerState& s, const VecX& theta) cons
   s.status_text = text.str();
 }
 
-// The next route point to head for from q: the first not yet within half a spacing.
-size_t next_route_point(const std::vector<VecX>& route, size_t at, const VecX& q) {
-  while (at + 1 < route.size() && (q - route[at]).cwiseAbs().maxCoeff() < 0.5 * kRouteSpacing) ++at;
-  return at;
-}
+namespace {
 
-std::vector<VecX> InteractiveController::plan_return(const Restore& r, const std::vector<VecX>& crumbs,
-                                                     const JointPath& path, long& retraced) const {
-  const double step = options_.continuation_step;
-  // play the path profile the robot would run along a route (joints move independently, not on
-  // the straight line between points) and solve the object along it on a scratch twin
+// The way back to a restored state, and whether it is another than the straight one.
+struct ReturnPlan {
+  std::vector<VecX> route;  // after the stop at `hold`
+  bool retraced = false;    // another way than the straight one
+  bool lands = false;       // its simulation ends on the state returned to
+};
+
+// What planning a way back needs, copied when the restore is applied: the planner runs on a
+// thread of its own while the live path goes on.
+struct ReturnRequest {
+  std::unique_ptr<ShapeScene> scene;  // twin of the path's scene at that moment
+  JointPath path;                     // the path's state then
+  VecX hold;                          // where the path comes to rest before turning back
+  std::vector<VecX> crumbs;           // points of the path taken so far
+  VecX theta, x;                      // the state to return to
+  VecX theta0;
+  double piece, snap_tolerance;
+};
+
+// The way back: the first route whose simulation (a PathRunner on a twin, the live path's own
+// motion and solves, from the same state) ends on x: straight; retracing the remembered path
+// since it was at theta (elastic objects return along their path, unless it crossed a
+// snap-through); going by theta0 (where the object rests as it was gripped). None does: the
+// straight way, and the arrival check reports where the object ends. Gives up when cancelled.
+ReturnPlan plan_return(const ReturnRequest& q, const std::atomic<bool>& cancel) {
+  const long max_cycles = static_cast<long>(600.0 / q.path.cycle_time());
   auto lands_on = [&](const std::vector<VecX>& route) {
-    auto scratch = path_scene_->twin();
-    JointPath p = path;
-    const long max_cycles = static_cast<long>(600.0 / p.cycle_time());
-    size_t at = 0;
-    for (long c = 0; c < max_cycles && !p.arrived(route.back()); ++c) {
-      at = next_route_point(route, at, p.position());
-      p.advance(route[at], 1);
-      if ((p.position() - scratch->theta()).cwiseAbs().maxCoeff() >= step || p.arrived(route.back()))
-        if (!scratch->follow(p.position(), step).reached) return false;
+    auto scratch = q.scene->twin();
+    PathRunner runner(q.path, *scratch, q.piece, kRouteSpacing);
+    std::vector<VecX> stops{q.hold};
+    stops.insert(stops.end(), route.begin(), route.end());
+    runner.follow_route(std::move(stops), true);
+    for (long c = 0; c < max_cycles && !runner.arrived(); ++c) {
+      if (cancel.load(std::memory_order_relaxed)) return false;
+      if (!runner.advance(1).reached) return false;
     }
-    return p.arrived(route.back()) && max_node_distance(scratch->positions(), r.x) <= options_.snap_tolerance;
+    return runner.arrived() && max_node_distance(scratch->positions(), q.x) <= q.snap_tolerance;
   };
-  const std::vector<VecX> straight{r.theta};
-  if (lands_on(straight)) return straight;
-  // else, the first that lands: retracing the path the robot took since it was at theta (elastic
-  // objects return along their path, unless it crossed a snap-through), then going by the
-  // reference configuration theta0 (where the object rests as it was gripped)
+  ReturnPlan plan;
+  plan.route = {q.theta};
+  plan.lands = lands_on(plan.route);
+  if (plan.lands) return plan;
   std::vector<std::vector<VecX>> candidates;
   long best = -1;  // the latest remembered point of the path at (or nearest to) theta
-  double best_d = 2.0 * step;
-  for (long k = static_cast<long>(crumbs.size()) - 1; k >= 0; --k) {
-    const double d = (crumbs[static_cast<size_t>(k)] - r.theta).cwiseAbs().maxCoeff();
+  double best_d = 2.0 * q.piece;
+  for (long k = static_cast<long>(q.crumbs.size()) - 1; k >= 0; --k) {
+    const double d = (q.crumbs[static_cast<size_t>(k)] - q.theta).cwiseAbs().maxCoeff();
     if (d < best_d) {
       best_d = d;
       best = k;
@@ -345,21 +362,31 @@ std::vector<VecX> InteractiveController::plan_return(const Restore& r, const std
   if (best >= 0) {
     // the way back through every kRouteSpacing of it (the path passes each within half of that)
     std::vector<VecX> back;
-    for (long k = static_cast<long>(crumbs.size()) - 1; k >= best; --k) {
-      const VecX& q = crumbs[static_cast<size_t>(k)];
-      if (back.empty() || (q - back.back()).cwiseAbs().maxCoeff() >= kRouteSpacing) back.push_back(q);
+    for (long k = static_cast<long>(q.crumbs.size()) - 1; k >= best; --k) {
+      const VecX& c = q.crumbs[static_cast<size_t>(k)];
+      if (back.empty() || (c - back.back()).cwiseAbs().maxCoeff() >= kRouteSpacing) back.push_back(c);
     }
-    back.push_back(r.theta);
+    back.push_back(q.theta);
     candidates.push_back(std::move(back));
   }
-  candidates.push_back({scene_->theta0(), r.theta});
-  for (const auto& route : candidates)
+  candidates.push_back({q.theta0, q.theta});
+  for (auto& route : candidates)
     if (lands_on(route)) {
-      ++retraced;
-      return route;
+      plan.route = std::move(route);
+      plan.retraced = plan.lands = true;
+      return plan;
     }
-  return straight;  // nothing lands there: take the short way, and the arrival check reports it
+  return plan;
 }
+
+// Where braking at full deceleration brings the path to rest.
+VecX braking_point(const JointPath& path) {
+  JointPath p = path;
+  for (long c = 0; c < 100000 && !p.at_rest(); ++c) p.brake(1);
+  return p.position();
+}
+
+}  // namespace
 
 ControllerState InteractiveController::state() const {
   std::lock_guard<std::mutex> lock(state_mutex_);
@@ -422,6 +449,19 @@ void InteractiveController::run() {
     if (clock.seconds() - step_started > budget) fired = true;
     return fired;
   });
+  // a restore's way back is planned on a thread of its own; every exit from here abandons it
+  std::future<ReturnPlan> planning;
+  std::atomic<bool> cancel_plan{false};
+  auto abandon_plan = [&] {
+    if (!planning.valid()) return;
+    cancel_plan = true;
+    planning.wait();
+    planning = {};
+  };
+  struct PlanGuard {
+    std::function<void()> abandon;
+    ~PlanGuard() { abandon(); }
+  } plan_guard{abandon_plan};
   try {
     if (!scene_->solved()) {
       const StaticsSummary s = scene_->solve(scene_->theta());
@@ -431,12 +471,15 @@ void InteractiveController::run() {
     path_scene_ = scene_->twin();
     const long path_solves0 = path_scene_->statics_solves();
     const RobotModel& robot = scene_->robot();
-    JointPath path(options_.path_limits, robot.lower_limits(), robot.upper_limits(), options_.path_cycle);
-    path.reset(scene_->theta());
+    JointPath start_path(options_.path_limits, robot.lower_limits(), robot.upper_limits(), options_.path_cycle);
+    start_path.reset(scene_->theta());
+    PathRunner runner(start_path, *path_scene_, options_.continuation_step, kRouteSpacing);
+    const JointPath& path = runner.path();
     const double dt = options_.path_cycle;
     const VecX lead = options_.path_limits.max_velocity * options_.lead_time;
-    double path_time = 0.0, next_margin = 0.0, margin = 0.0;
+    double next_margin = 0.0, margin = 0.0;
     bool margin_due = true;
+    auto path_time = [&] { return static_cast<double>(runner.cycles()) * dt; };
 
     ReducedProblem problem(*scene_, objective_);
     auto opt = make_theta_optimizer(options_.optimizer);
@@ -444,19 +487,18 @@ void InteractiveController::run() {
     bool done = false;       // the optimizer found nothing more to improve for these targets
     bool parked = false;     // restoring a state: the optimizer waits for the path to get there
     bool checked = false;    // the branch check of the current arrival was made
-    long iterations = 0, interrupted = 0, snaps = 0, path_failures = 0, retraced = 0;
+    long iterations = 0, interrupted = 0, snaps = 0, path_failures = 0, retraced = 0, unplanned = 0;
     double last_snap_time = -1.0, last_snap_size = 0.0;
     // points of the published path, to retrace on a restore
     std::vector<VecX> crumbs{path.position()};
-    auto remember = [&] {
-      const VecX& q = path.position();
-      if ((q - crumbs.back()).cwiseAbs().maxCoeff() < options_.continuation_step && !path.at_rest()) return;
+    auto remember = [&](const JointPath& p) {
+      const VecX& q = p.position();
+      if ((q - crumbs.back()).cwiseAbs().maxCoeff() < options_.continuation_step && !p.at_rest()) return;
       if (q == crumbs.back()) return;
       crumbs.push_back(q);
       if (crumbs.size() > options_.path_memory) crumbs.erase(crumbs.begin(), crumbs.begin() + crumbs.size() / 4);
     };
-    std::vector<VecX> route;  // while parked: the way to the restored state, next point first
-    size_t route_at = 0;
+    VecX hold;  // while planning a restore: where the path rests before turning back
 
     auto bound_to_path = [&] { problem.set_bounds(path.position() - lead, path.position() + lead); };
     auto at_box = [&](const VecX& th) {  // pressed against the lead box (not against a joint limit)
@@ -468,21 +510,17 @@ void InteractiveController::run() {
     };
     auto note_snap = [&](double size) {
       ++snaps;
-      last_snap_time = path_time;
+      last_snap_time = path_time();
       last_snap_size = size;
     };
-    // move the published path by the cycles the clock allows, and the object along it
-    // The path steps toward the goal last published: that is the goal the robot (the streamer)
-    // has been following meanwhile, even when this thread was busy (a long step, planning).
-    VecX goal = path.position();
+    // move the published path by the cycles the clock allows, and the object along it. The
+    // path heads for the goal last published: that is the goal the robot (the streamer) has been
+    // following meanwhile, even when this thread was busy (a long step).
     auto advance_path = [&] {
-      const long cycles = static_cast<long>(std::floor((clock.seconds() * options_.clock_rate - path_time) / dt));
+      const long cycles = static_cast<long>(std::floor((clock.seconds() * options_.clock_rate - path_time()) / dt));
       if (cycles <= 0) return;
-      path.advance(goal, cycles);
-      path_time += static_cast<double>(cycles) * dt;
-      remember();
-      if (path.position() == path_scene_->theta()) return;
-      const PathStepSummary st = path_scene_->follow(path.position(), options_.continuation_step);
+      const PathRunner::Cycles st = runner.advance(cycles, remember);
+      if (st.solves == 0) return;
       if (!st.reached) ++path_failures;
       if (st.max_correction > options_.snap_tolerance) note_snap(st.max_correction);
       margin_due = true;
@@ -500,12 +538,19 @@ void InteractiveController::run() {
       const bool changed = apply_pending(restore);
       fired = false;
       step_started = clock.seconds();
+      if (changed) abandon_plan();  // whatever is planned is for targets that are gone
       if (changed || !started) {
         // the edit starts from where the robot is (or from the state being restored)
         if (regularization_) regularization_->set_reference(restore ? restore->theta : path.position());
         if (restore) {
-          route = plan_return(*restore, crumbs, path, retraced);
-          route_at = 0;
+          // the path comes to rest, the way back is planned from there meanwhile
+          hold = braking_point(path);
+          runner.head_for(hold);
+          cancel_plan = false;
+          auto request = std::make_shared<ReturnRequest>(
+              ReturnRequest{path_scene_->twin(), path, hold, crumbs, restore->theta, restore->x, scene_->theta0(),
+                            options_.continuation_step, options_.snap_tolerance});
+          planning = std::async(std::launch::async, [request, &cancel_plan] { return plan_return(*request, cancel_plan); });
           scene_->set_state(restore->theta, restore->x);
           problem.reset_bounds();
           started = opt->start(problem, restore->theta);
@@ -526,6 +571,14 @@ void InteractiveController::run() {
         opt->reset_memory();
         done = false;
         checked = false;
+      }
+      if (planning.valid() && planning.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
+        ReturnPlan plan = planning.get();
+        if (plan.retraced) ++retraced;
+        if (!plan.lands) ++unplanned;
+        std::vector<VecX> stops{hold};
+        stops.insert(stops.end(), plan.route.begin(), plan.route.end());
+        runner.follow_route(std::move(stops), true);  // the motion the plan simulated
       }
       bool wait_for_path = false;
       if (!done && !parked) {
@@ -551,7 +604,7 @@ void InteractiveController::run() {
         }
       }
       advance_path();
-      const bool arrived = path.arrived(opt->theta());
+      const bool arrived = parked ? !planning.valid() && runner.arrived() : path.arrived(opt->theta());
       if (arrived && !checked && (done || parked)) {
         checked = true;
         // the optimizer's equilibrium at these joints came from its own iterates, the published
@@ -567,31 +620,26 @@ void InteractiveController::run() {
           done = false;  // let the optimizer confirm (or improve) the restored state
         }
       }
-      if (options_.stability_period >= 0 && margin_due && path_time >= next_margin) {
+      if (options_.stability_period >= 0 && margin_due && path_time() >= next_margin) {
         margin = path_scene_->stability_margin();
-        next_margin = path_time + options_.stability_period;
+        next_margin = path_time() + options_.stability_period;
         margin_due = false;
       }
 
       // publish
       ControllerState s;
-      s.theta = path.position();
-      s.velocity = path.velocity();
-      if (parked && !route.empty()) {
-        // along the route, one point after the other: the next once within a piece of this one
-        route_at = next_route_point(route, route_at, path.position());
-        goal = route[route_at];
-      } else {
-        goal = opt->theta();
-      }
-      s.goal = goal;
+      // a sample of the path: joints where the object was solved, at the time the path was there
+      s.theta = path_scene_->theta();
+      s.velocity = runner.sample_velocity();
+      if (!parked) runner.head_for(opt->theta());  // parked: the way back's points, in turn
+      s.goal = runner.goal();
       s.x = path_scene_->positions();
       s.error = objective_.mean_target_error(s.x);
       s.objective = opt->value();
       s.stability_margin = margin;
       s.iterations = iterations;
       s.statics_solves = (scene_->statics_solves() - solves0) + (path_scene_->statics_solves() - path_solves0);
-      s.time = path_time;
+      s.time = runner.sample_time();
       s.moving = !path.at_rest();
       s.target_version = applied_version_;
       s.interrupted_steps = interrupted;
@@ -600,6 +648,8 @@ void InteractiveController::run() {
       s.last_snap_size = last_snap_size;
       s.path_failures = path_failures;
       s.retraced_returns = retraced;
+      s.unplanned_returns = unplanned;
+      s.planning = planning.valid();
       const bool settled = done && !parked && arrived && checked;
       if (!settled) {
         s.status = ControlStatus::WORKING;

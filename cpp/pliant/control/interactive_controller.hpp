@@ -88,16 +88,19 @@ const char* to_string(ActiveConstraint c);
 /// The latest published state: the path point the robot is commanded to, with the object's
 /// equilibrium reached along that path.
 struct ControllerState {
-  VecX theta;                 ///< published joint angles (rad): the path, within the joint and motion limits
-  VecX velocity;              ///< joint velocity of the path's last cycle (rad/s)
-  VecX goal;                  ///< the optimizer's current point, where the path is heading (rad)
+  /// Published joint angles (rad): a sample of the path (within the joint and motion limits),
+  /// the last at which the object's equilibrium was solved; it trails the path by at most one
+  /// continuation piece while moving, and is the path's position at rest.
+  VecX theta;
+  VecX velocity;              ///< joint velocity of the path at that sample (rad/s)
+  VecX goal;                  ///< where the path heads: the optimizer's point, or the next point of a way back (rad)
   VecX x;                     ///< flat 3n equilibrium at theta, by continuation along the path (m)
   double error = 0.0;         ///< mean target error at x (m), NaN without targets
   double objective = 0.0;     ///< objective at the optimizer's point
   double stability_margin = 0.0;  ///< softest-mode eigenvalue at x (1/s^2; see solvers/stability.hpp)
   long iterations = 0;        ///< optimizer iterations since start
   long statics_solves = 0;    ///< by the optimizer and along the path
-  double time = 0.0;          ///< controller seconds since start() of this path sample
+  double time = 0.0;          ///< controller seconds since start() at which the path was at theta
   ControlStatus status = ControlStatus::IDLE;
   ActiveConstraint active_constraint = ActiveConstraint::NONE;
   /// One line: the status word and, for best reachable, what is active (e.g.
@@ -111,6 +114,10 @@ struct ControllerState {
   double last_snap_size = 0.0;   ///< its size (m, largest node distance from the prediction)
   long path_failures = 0;     ///< path samples where statics failed (x then lags theta)
   long retraced_returns = 0;  ///< restores that took another way than the straight one (it would snap)
+  /// Restores for which no simulated way back ended on the state returned to: the straight way
+  /// was taken, and the object ends on another equilibrium (counted as a snap-through too).
+  long unplanned_returns = 0;
+  bool planning = false;      ///< a restore's way back is being planned (the path holds meanwhile)
 };
 
 /// Interactive shape control (the GUI's engine): owns a thread that runs optimizer steps on the
@@ -154,13 +161,16 @@ class InteractiveController {
   void set_centerline(ConstRef<MatX3> curve);
   /// Return to a state seen before (undo): replace the node targets and the centre-line (0 rows:
   /// none) and restart the optimizer from (theta, x), an equilibrium at theta. The published path
-  /// then moves there within its limits, by the straight way if a simulation of it (the robot's
-  /// own motion profile, on a twin of the scene) ends on x; else by the first of these that does:
-  /// retracing the path the robot took since it was at theta (an elastic object moved back along
-  /// its path returns to where it was, unless the path crossed a snap-through), or going by the
-  /// reference configuration theta0. Near a bifurcation the real path can still end elsewhere
-  /// than the simulated one: the object's other equilibrium is then reported as a snap-through
-  /// and the optimizer goes on from the real state.
+  /// comes to rest where braking stops it, then moves there within its limits: by the straight
+  /// way if a simulation of it ends on x, else by the first of these that does: retracing the path
+  /// the robot took since it was at theta (an elastic object moved back along its path returns to
+  /// where it was, unless the path crossed a snap-through), or going by the reference
+  /// configuration theta0. The simulation (the robot's own motion profile and the same
+  /// continuation solves, on a twin of the scene) runs on a thread of its own while the path
+  /// brakes and the controller stays responsive; the live path then makes exactly the simulated
+  /// motion, so the object ends where the plan said. A real object near a bifurcation can still
+  /// end elsewhere: its other equilibrium is then reported as a snap-through and the optimizer
+  /// goes on from the real state. A new edit or restore during planning abandons the plan.
   /// @throws std::invalid_argument for bad sizes, a theta outside the limits or an x not admissible.
   void restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes, ConstRef<MatX3> targets,
                ConstRef<MatX3> centerline);
@@ -189,9 +199,6 @@ class InteractiveController {
   };
   void run();
   bool apply_pending(std::optional<Restore>& restore);  // thread side: staged targets into the objective
-  // thread side: the way back to a restored state, from the path's current state
-  std::vector<VecX> plan_return(const Restore& r, const std::vector<VecX>& crumbs, const JointPath& path,
-                                long& retraced) const;
   bool has_targets() const;
   void classify(ControllerState& s, const VecX& theta) const;
   std::shared_ptr<ShapeScene> scene_;

@@ -183,6 +183,63 @@ TEST(InteractiveController, RestoreReturnsToAnEarlierState) {
   ctl.stop();
 }
 
+TEST(InteractiveController, ARestoreWhileMovingBrakesThenReturnsAndANewEditAbandonsIt) {
+  auto scene = bar_scene();
+  ControllerOptions opt = gauss_newton_options();
+  InteractiveController ctl(scene, {}, nullptr, opt);
+  const Index node = middle_node(*scene);
+  const Vec3 first = start_lifting_the_middle(ctl, *scene, 0.02);
+  const ControllerState a = sample_until_settled(ctl, 20.0).samples.back();
+  ASSERT_EQ(a.status, ControlStatus::CONVERGED) << a.status_text;
+  VecXi nodes(1);
+  nodes << node;
+  MatX3 targets(1, 3);
+  targets.row(0) = first.transpose();
+  // undo while the robot is on its way to a far target: it comes to rest, then goes back
+  ctl.set_target(node, first + Vec3(0.0, 0.0, -0.06));
+  Samples run;
+  for (int k = 0; k < 5000 && !ctl.state().moving; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  const ControllerState moving = ctl.state();
+  ASSERT_TRUE(moving.moving);
+  ctl.restore(a.theta, a.x, nodes, targets, MatX3(0, 3));
+  const Samples back = sample_until_settled(ctl, 20.0);
+  const ControllerState c = back.samples.back();
+  EXPECT_EQ(c.status, ControlStatus::CONVERGED) << c.status_text;
+  EXPECT_LE(c.error, a.error + 1e-5);
+  EXPECT_LT(max_node_distance(c.x, a.x), 1e-3);  // the optimizer may polish the restored state a little
+  EXPECT_EQ(c.snap_throughs, 0);
+  EXPECT_EQ(c.unplanned_returns, 0);
+  EXPECT_FALSE(c.planning);
+  expect_within_limits(back, ctl.path_limits());
+  // the velocity published never jumps by more than the acceleration limit allows between samples
+  for (size_t k = 1; k < back.samples.size(); ++k) {
+    const ControllerState &p = back.samples[k - 1], &s = back.samples[k];
+    if (s.time <= p.time) continue;
+    const VecX dv = (s.velocity - p.velocity).cwiseAbs();
+    const VecX allowed = ctl.path_limits().max_acceleration * (s.time - p.time + 2 * opt.path_cycle);
+    EXPECT_TRUE((dv.array() <= allowed.array() * (1.0 + 1e-9)).all()) << "at t = " << s.time;
+  }
+  // a restore, and at once a new edit: the way back is abandoned for the edit
+  ctl.set_target(node, first + Vec3(0.0, 0.0, -0.04));
+  const ControllerState d = sample_until_settled(ctl, 20.0).samples.back();
+  ASSERT_EQ(d.status, ControlStatus::CONVERGED) << d.status_text;
+  ctl.restore(a.theta, a.x, nodes, targets, MatX3(0, 3));
+  const Vec3 other = first + Vec3(0.0, 0.0, 0.01);
+  ctl.set_target(node, other);
+  const ControllerState e = sample_until_settled(ctl, 20.0).samples.back();
+  EXPECT_EQ(e.status, ControlStatus::CONVERGED) << e.status_text;
+  EXPECT_LT((e.x.segment<3>(3 * node) - other).norm(), 1e-3);
+  EXPECT_FALSE(e.planning);
+  // stop() during a restore returns (the planner is told to give up), leaving the scene where the path is
+  ctl.restore(d.theta, d.x, nodes, targets, MatX3(0, 3));
+  ctl.stop();
+  EXPECT_FALSE(ctl.running());
+  auto check = scene->twin();
+  EXPECT_TRUE(check->solve(scene->theta()).converged());
+  EXPECT_LT(max_node_distance(check->positions(), scene->positions()), 1e-6);
+}
+
 // A term whose every evaluation throws: the thread dies at its first step.
 class ThrowingTerm final : public ObjectiveTerm {
  public:
