@@ -200,6 +200,11 @@ void bind_fem(nb::module_& m) {
       .def_rw("projection", &StaticsOptions::projection)
       .def_rw("reuse_factorization", &StaticsOptions::reuse_factorization,
               "Start a warm solve with the factorization held from the last one (when still valid).")
+      .def_rw("chord_steps", &StaticsOptions::chord_steps,
+              "Steps a solve may first take with the factorization of an earlier state's exact Hessian "
+              "(0 disables).")
+      .def_rw("chord_contraction", &StaticsOptions::chord_contraction,
+              "Chord steps go on while each cuts the largest force by this factor or more.")
       .def_rw("linear_solver", &StaticsOptions::linear_solver,
               "'cholmod', 'cholmod_supernodal', 'cholmod_simplicial' or 'eigen'.");
 
@@ -207,6 +212,7 @@ void bind_fem(nb::module_& m) {
       .def_ro("status", &StaticsSummary::status)
       .def_ro("iterations", &StaticsSummary::iterations)
       .def_ro("factorizations", &StaticsSummary::factorizations)
+      .def_ro("chord_steps", &StaticsSummary::chord_steps, "iterations made with an earlier factorization")
       .def_ro("residual", &StaticsSummary::residual, "Largest nodal force of free nodes (N).")
       .def_ro("tolerance", &StaticsSummary::tolerance, "Absolute force tolerance used (N).")
       .def_ro("energy", &StaticsSummary::energy, "Total energy (J).")

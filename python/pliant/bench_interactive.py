@@ -29,7 +29,7 @@ import numpy as np
 
 from . import control, scenes
 
-SETTLE_TIMEOUT = 15.0  # s: an edit not settled by then is reported as such
+SETTLE_TIMEOUT = 30.0  # s: an edit not settled by then is reported as such (and the next one waits for nothing)
 DRAG_SECONDS, DRAG_RATE = 0.4, 30.0
 
 COLUMNS = [

@@ -332,24 +332,22 @@ struct ReturnRequest {
 // straight way, and the arrival check reports where the object ends. Gives up when cancelled.
 ReturnPlan plan_return(const ReturnRequest& q, const std::atomic<bool>& cancel) {
   const long max_cycles = static_cast<long>(600.0 / q.path.cycle_time());
-  auto lands_on = [&](const std::vector<VecX>& route) {
+  auto lands_on = [&](const std::vector<VecX>& route, const std::atomic<bool>& dropped) {
     auto scratch = q.scene->twin();
     PathRunner runner(q.path, *scratch, q.piece, kRouteSpacing);
     std::vector<VecX> stops{q.hold};
     stops.insert(stops.end(), route.begin(), route.end());
     runner.follow_route(std::move(stops), true);
     for (long c = 0; c < max_cycles && !runner.arrived(); ++c) {
-      if (cancel.load(std::memory_order_relaxed)) return false;
+      if (cancel.load(std::memory_order_relaxed) || dropped.load(std::memory_order_relaxed)) return false;
       if (!runner.advance(1).reached) return false;
     }
     return runner.arrived() && max_node_distance(scratch->positions(), q.x) <= q.snap_tolerance;
   };
-  ReturnPlan plan;
-  plan.route = {q.theta};
-  plan.lands = lands_on(plan.route);
-  if (plan.lands) return plan;
-  std::vector<std::vector<VecX>> candidates;
-  long best = -1;  // the latest remembered point of the path at (or nearest to) theta
+  // retracing the path the robot took since it was at theta, through every kRouteSpacing of it
+  // (the path passes each within half of that), from its latest point at (or nearest to) theta
+  std::vector<VecX> back;
+  long best = -1;
   double best_d = 2.0 * q.piece;
   for (long k = static_cast<long>(q.crumbs.size()) - 1; k >= 0; --k) {
     const double d = (q.crumbs[static_cast<size_t>(k)] - q.theta).cwiseAbs().maxCoeff();
@@ -359,23 +357,34 @@ ReturnPlan plan_return(const ReturnRequest& q, const std::atomic<bool>& cancel) 
       if (d == 0.0) break;
     }
   }
-  if (best >= 0) {
-    // the way back through every kRouteSpacing of it (the path passes each within half of that)
-    std::vector<VecX> back;
-    for (long k = static_cast<long>(q.crumbs.size()) - 1; k >= best; --k) {
-      const VecX& c = q.crumbs[static_cast<size_t>(k)];
-      if (back.empty() || (c - back.back()).cwiseAbs().maxCoeff() >= kRouteSpacing) back.push_back(c);
-    }
-    back.push_back(q.theta);
-    candidates.push_back(std::move(back));
+  for (long k = static_cast<long>(q.crumbs.size()) - 1; best >= 0 && k >= best; --k) {
+    const VecX& c = q.crumbs[static_cast<size_t>(k)];
+    if (back.empty() || (c - back.back()).cwiseAbs().maxCoeff() >= kRouteSpacing) back.push_back(c);
   }
-  candidates.push_back({q.theta0, q.theta});
-  for (auto& route : candidates)
-    if (lands_on(route)) {
-      plan.route = std::move(route);
-      plan.retraced = plan.lands = true;
+  if (!back.empty()) back.push_back(q.theta);
+  // the straight way and the retrace are simulated side by side (the controller thread mostly
+  // waits meanwhile): the straight one is preferred, the retrace dropped once it lands
+  std::atomic<bool> straight_lands{false};
+  std::future<bool> retrace;
+  if (!back.empty()) retrace = std::async(std::launch::async, [&] { return lands_on(back, straight_lands); });
+  const std::atomic<bool> keep{false};
+  ReturnPlan plan;
+  plan.route = {q.theta};
+  plan.lands = lands_on(plan.route, keep);
+  straight_lands = plan.lands;
+  const bool retrace_lands = retrace.valid() && retrace.get();
+  if (plan.lands) return plan;
+  if (retrace_lands) {
+    plan.route = std::move(back);
+  } else {
+    // going by theta0, where the object rests as it was gripped
+    plan.route = {q.theta0, q.theta};
+    if (!lands_on(plan.route, keep)) {
+      plan.route = {q.theta};  // nothing lands: the short way, and the arrival check reports it
       return plan;
     }
+  }
+  plan.retraced = plan.lands = true;
   return plan;
 }
 

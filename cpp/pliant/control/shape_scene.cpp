@@ -7,7 +7,11 @@
 #include <stdexcept>
 
 namespace pliant {
+
 namespace {
+// Chord steps per continuation piece (see StaticsOptions::chord_steps).
+constexpr int kFollowChordSteps = 10;
+
 template <typename T>
 std::shared_ptr<T> non_null(std::shared_ptr<T> p, const char* what) {
   if (!p) throw_invalid("ShapeScene: ", what, " is null");
@@ -149,6 +153,17 @@ PathStepSummary ShapeScene::follow(ConstRef<VecX> theta, double max_piece) {
   if (!(max_piece > 0.0)) throw_invalid("ShapeScene.follow: max_piece must be positive, got ", max_piece);
   if (!solved_) throw std::logic_error("ShapeScene.follow: solve the scene first");
   ensure_built();
+  // each piece starts next to the last equilibrium: chord steps with its factorization pay here
+  struct ChordSteps {
+    StaticsSolver& solver;
+    StaticsOptions saved;
+    explicit ChordSteps(StaticsSolver& s) : solver(s), saved(s.options()) {
+      StaticsOptions o = saved;
+      if (o.chord_steps == 0) o.chord_steps = kFollowChordSteps;
+      solver.set_options(o);
+    }
+    ~ChordSteps() { solver.set_options(saved); }
+  } chord{*solver_};
   PathStepSummary out;
   const VecX start = theta_;
   const VecX delta = theta - start;

@@ -36,6 +36,8 @@ bool StaticsOptions::is_valid(std::string* why) const {
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be >= 1");
   if (stagnation_window < 0) return fail("stagnation_window must be >= 0 (0 disables)");
   if (!(armijo > 0.0 && armijo < 0.5)) return fail("armijo must lie in (0, 0.5)");
+  if (chord_steps < 0) return fail("chord_steps must be >= 0 (0 disables)");
+  if (!(chord_contraction > 0.0 && chord_contraction < 1.0)) return fail("chord_contraction must lie in (0, 1)");
   return true;
 }
 
@@ -61,6 +63,7 @@ void StaticsSolver::set_options(const StaticsOptions& options) {
     linear_ = make_linear_solver(options.linear_solver);
     analyzed_version_ = -1;
     factor_current_ = false;
+    chord_basis_ = false;
   }
   options_ = options;
 }
@@ -90,6 +93,7 @@ void StaticsSolver::set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> posit
     for (int c = 0; c < 3; ++c) dof_fixed_[static_cast<size_t>(3 * nodes[k] + c)] = 1;
   fixed_version_ = -1;
   factor_current_ = false;
+  chord_basis_ = false;  // the fixed rows of the held matrix changed
 }
 
 void StaticsSolver::clear_fixed_nodes() { set_fixed_nodes(VecXi(0), MatX3(0, 3)); }
@@ -100,6 +104,7 @@ void StaticsSolver::ensure_pattern() {
     linear_->analyze_pattern(H.matrix());
     analyzed_version_ = problem_->pattern_version();
     factor_current_ = false;
+    chord_basis_ = false;
     fixed_version_ = -1;
     diag_idx_.clear();
     for (int c = 0; c < H.matrix().cols(); ++c) diag_idx_.push_back(H.value_index(c, c));
@@ -149,8 +154,13 @@ bool StaticsSolver::factorize_current(const VecX& x, bool project, StaticsSummar
     return linear_->factorize(problem_->assembler().matrix());
   };
   *exact = !project;
+  chord_basis_ = false;
   assemble(project);
-  if (factor()) return true;
+  if (factor()) {
+    chord_basis_ = *exact;
+    chord_revision_ = problem_->hessian_revision();
+    return true;
+  }
   if (!project && options_.projection == PsdProjection::AUTO) {
     s.used_projection = true;
     *exact = false;
@@ -206,6 +216,9 @@ StaticsSummary StaticsSolver::solve() {
                      factor_revision_ == problem_->hessian_revision();
   factor_current_ = false;
   s.tolerance = options_.relative_tolerance * problem_->reference_force();
+  // no factorization at the start, but one of the exact Hessian at an earlier state: chord steps
+  bool chord = !reuse && options_.chord_steps > 0 && chord_basis_ && chord_revision_ == problem_->hessian_revision() &&
+               analyzed_version_ == problem_->pattern_version();
 
   VecX x = x_;
   for (Index k = 0; k < fixed_nodes_.size(); ++k) x.segment<3>(3 * fixed_nodes_[k]) = fixed_positions_.row(k).transpose();
@@ -230,7 +243,14 @@ StaticsSummary StaticsSolver::solve() {
     s.residual = max_nodal_force(g);
     s.residual_history.push_back(s.residual);
 
-    if (!(it == 0 && reuse)) {
+    // a chord step while the last one cut the force well enough, else Newton from here on
+    if (chord && (it >= options_.chord_steps ||
+                  (it > 0 && s.residual > options_.chord_contraction * s.residual_history[static_cast<size_t>(it - 1)])))
+      chord = false;
+    const bool chord_step = chord && s.residual > s.tolerance;
+    if (chord_step) {
+      factor_exact_ = false;  // what is held is not the Hessian at x
+    } else if (!(it == 0 && reuse) && !(chord && s.residual <= s.tolerance)) {
       bool exact = false;
       const bool project = options_.projection == PsdProjection::ALWAYS;
       if (!factorize_current(x, project, s, &exact)) {
@@ -241,9 +261,10 @@ StaticsSummary StaticsSolver::solve() {
       factor_exact_ = exact;
       factor_revision_ = problem_->hessian_revision();
     }
-    factor_current_ = true;
+    factor_current_ = !chord;
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
+      if (chord) factor_exact_ = false;  // converged by chord steps: the held factorization is from elsewhere
       if (!factor_exact_) {
         // balanced forces, but is it a minimum? Only if the exact Hessian is positive definite
         ScopedTimer t(s.factorization_seconds);
@@ -252,6 +273,9 @@ StaticsSummary StaticsSolver::solve() {
         ++s.factorizations;
         factor_exact_ = linear_->factorize(problem_->assembler().matrix());
         factor_current_ = factor_exact_;
+        factor_revision_ = problem_->hessian_revision();
+        chord_basis_ = factor_exact_;
+        chord_revision_ = factor_revision_;
         if (!factor_exact_) {
           s.status = StaticsStatus::UNSTABLE;
           s.message = "the forces balance, but the exact Hessian is not positive definite there: an unstable equilibrium";
@@ -302,10 +326,20 @@ StaticsSummary StaticsSolver::solve() {
       }
       if (accepted) break;
     }
+    if (!accepted && chord_step) {  // the earlier Hessian misleads here: Newton from this iterate
+      chord = false;
+      s.residual_history.pop_back();
+      --it;
+      continue;
+    }
     if (!accepted) {
       s.status = StaticsStatus::LINE_SEARCH_FAILED;
       s.message = "no admissible step decreased the energy";
       break;
+    }
+    if (chord_step) {
+      ++s.chord_steps;
+      if (alpha < 1.0) chord = false;  // a cut step: the earlier Hessian no longer models it well
     }
     x = xt;
     E = Et;
@@ -339,6 +373,8 @@ bool StaticsSolver::factorize_exact_hessian() {
   factor_current_ = linear_->factorize(problem_->assembler().matrix());
   factor_exact_ = factor_current_;
   factor_revision_ = problem_->hessian_revision();
+  chord_basis_ = factor_current_;
+  chord_revision_ = factor_revision_;
   return factor_current_;
 }
 

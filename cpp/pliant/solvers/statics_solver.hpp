@@ -37,6 +37,16 @@ struct StaticsOptions {
   /// A warm solve starting where the last one ended takes its first step with the factorization
   /// already held there, when no Hessian-affecting parameter changed (moved targets do not).
   bool reuse_factorization = true;
+  /// Chord steps: a solve that does not start where the held factorization was made (e.g. from
+  /// a first-order prediction along a path) first steps with that factorization of the exact
+  /// Hessian at the earlier state, a back-substitution instead of a factorization per step, at
+  /// most chord_steps times and only while each step cuts the largest force by chord_contraction
+  /// or more; Newton then goes on (or, converged, factorizes once at the solution for its
+  /// stability). They pay for short moves (a continuation piece of 0.02 rad on the default bar:
+  /// 9.5 -> 7.0 ms) and cost for long ones (an optimizer's trial steps), where the Hessian
+  /// changes too much: off by default; ShapeScene::follow turns them on for its pieces.
+  int chord_steps = 0;
+  double chord_contraction = 0.15;
   /// @returns false and fills *why when an option is out of range.
   bool is_valid(std::string* why) const;
 };
@@ -60,6 +70,7 @@ struct StaticsSummary {
   StaticsStatus status = StaticsStatus::INVALID_START;
   int iterations = 0;               ///< Newton steps taken
   int factorizations = 0;           ///< numeric factorizations (incl. retries)
+  int chord_steps = 0;              ///< of the iterations, those made with an earlier factorization
   double residual = 0.0;            ///< largest nodal force at the returned state (N), free nodes only
   double tolerance = 0.0;           ///< the absolute force tolerance used (N)
   double energy = 0.0;              ///< total energy at the returned state (J)
@@ -141,6 +152,10 @@ class StaticsSolver {
   int fixed_version_ = -1;
   std::uint64_t factor_revision_ = 0;
   bool factor_exact_ = false;
+  // the held factorization is of the exact Hessian at some earlier state, with today's pattern,
+  // fixed nodes and Hessian-affecting parameters: a basis for chord steps
+  bool chord_basis_ = false;
+  std::uint64_t chord_revision_ = 0;
   bool factor_current_ = false;
   std::function<bool()> interrupt_;
 };

@@ -71,6 +71,53 @@ TEST(StaticsSolver, WarmResolveAfterSmallAnchorMoveTakesFewIterations) {
   EXPECT_TRUE(solver.has_exact_factorization());
 }
 
+// A solve started away from the held factorization's state (as from a first-order prediction).
+StaticsSummary solve_after_lifting(BarScene& scene, StaticsSolver& solver, double lift) {
+  MatX3 moved = scene.anchor_rest;
+  for (Index k = 0; k < moved.rows(); ++k)
+    if (moved(k, 0) > 0) moved(k, 2) += lift;
+  scene.anchors->set_targets(moved);
+  return solver.solve(as_positions(solver.positions()));
+}
+
+TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
+  for (const double lift : {0.0005, 0.03}) {
+    BarScene chorded_scene, newton_scene;
+    StaticsOptions chord;
+    chord.chord_steps = 10;
+    StaticsSolver with_chord(chorded_scene.problem, chord), newton(newton_scene.problem);
+    ASSERT_TRUE(with_chord.solve().converged());
+    ASSERT_TRUE(newton.solve().converged());
+    const StaticsSummary c = solve_after_lifting(chorded_scene, with_chord, lift);
+    const StaticsSummary n = solve_after_lifting(newton_scene, newton, lift);
+    ASSERT_TRUE(c.converged()) << c.brief_report();
+    ASSERT_TRUE(n.converged()) << n.brief_report();
+    EXPECT_EQ(n.chord_steps, 0);
+    EXPECT_GE(c.chord_steps, 1);
+    // the same equilibrium, within the tolerance, and the exact factorization held at it
+    EXPECT_LT((with_chord.positions() - newton.positions()).cwiseAbs().maxCoeff(), 1e-7);
+    EXPECT_TRUE(with_chord.has_exact_factorization());
+    const MatX rhs = MatX::Random(chorded_scene.problem->num_dofs(), 1);
+    const MatX H = testing::dense_symmetric(
+        chorded_scene.problem->assemble_hessian(with_chord.positions(), false).matrix());
+    EXPECT_LT((H * with_chord.solve_with_hessian(rhs) - rhs).norm() / rhs.norm(), 1e-9);
+    if (lift < 0.001) {
+      // a short move: chord steps all the way, one factorization (at the solution, for stability)
+      EXPECT_EQ(c.factorizations, 1);
+      EXPECT_LT(c.factorizations, n.factorizations);
+    } else {
+      // a long one: the earlier Hessian stops contracting and Newton takes over
+      EXPECT_LT(c.chord_steps, c.iterations);
+    }
+  }
+  StaticsOptions bad;
+  bad.chord_steps = -1;
+  EXPECT_FALSE(bad.is_valid(nullptr));
+  bad.chord_steps = 3;
+  bad.chord_contraction = 1.0;
+  EXPECT_FALSE(bad.is_valid(nullptr));
+}
+
 TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
   BarScene scene({10, 2, 2});
   StaticsSolver solver(scene.problem);
