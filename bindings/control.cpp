@@ -386,6 +386,7 @@ void bind_control(nb::module_& m) {
       .value("MAX_ITERATIONS", OptimizerStatus::MAX_ITERATIONS)
       .value("TIME_LIMIT", OptimizerStatus::TIME_LIMIT)
       .value("LINE_SEARCH_FAILED", OptimizerStatus::LINE_SEARCH_FAILED)
+      .value("PHYSICS_CHECK_FAILED", OptimizerStatus::PHYSICS_CHECK_FAILED)
       .value("STATICS_FAILED", OptimizerStatus::STATICS_FAILED)
       .value("FAILED", OptimizerStatus::FAILED);
 
@@ -428,6 +429,13 @@ void bind_control(nb::module_& m) {
       .def_ro("message", &OptimizationResult::message)
       .def_ro("history", &OptimizationResult::history)
       .def("brief_report", &OptimizationResult::brief_report)
+      .def(
+          "fail_physics_check",
+          [](OptimizationResult& r, const std::string& why) {
+            r.status = OptimizerStatus::PHYSICS_CHECK_FAILED;
+            r.message = r.message.empty() ? why : why + "; " + r.message;
+          },
+          "why"_a, "a converged result whose state fails the physics check: status PHYSICS_CHECK_FAILED, why in message")
       .def("__repr__", [](const OptimizationResult& r) { return "OptimizationResult(" + r.brief_report() + ")"; });
 
   m.def(

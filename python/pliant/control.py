@@ -65,12 +65,22 @@ def minimize(scene, objective: Objective, theta_start=None, method: str = "gauss
     ``method``: "gauss_newton" (Levenberg-Marquardt on the sensitivity Jacobian, the default and
     the fastest here), "lbfgs" / "bfgs" (the paper's quasi-Newton; they can stall where the
     object is close to buckling, since x(theta) is then nearly singular), or "ipopt" (joint
-    limits and collisions as hard constraints). ``options`` set OptimizerOptions fields."""
+    limits and collisions as hard constraints). ``options`` set OptimizerOptions fields.
+
+    For a Scene, a CONVERGED result is also checked physically (:meth:`pliant.scenes.Scene.validate`):
+    one that fails (grips slipping more than 0.1 mm, a limit, a collision) is PHYSICS_CHECK_FAILED,
+    its message saying what failed."""
     core = getattr(scene, "core", scene)
     theta = np.asarray(core.theta if theta_start is None else theta_start, dtype=np.float64)
     if theta.shape != core.theta.shape or not np.all(np.isfinite(theta)):
         raise ValueError(f"theta_start must be {core.theta.size} finite joint angles (rad)")
-    return _ctl.minimize(core, objective, theta, make_options(method, **options))
+    r = _ctl.minimize(core, objective, theta, make_options(method, **options))
+    # a converged result is one the physics check accepts too
+    if r.status == OptimizerStatus.CONVERGED and hasattr(scene, "validate"):
+        failures = scene.validate().failures
+        if failures:
+            r.fail_physics_check("converged, but the state fails the physics check: " + "; ".join(failures))
+    return r
 
 
 PathLimits = _ctl.PathLimits

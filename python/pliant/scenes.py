@@ -59,9 +59,26 @@ class ValidationReport:
     def ok(self) -> bool:
         """Equilibrium within 1e-6 of the weight, grips within 0.1 mm, limits, self-collision and
         object-robot clearance respected."""
-        return (self.residual_force <= 1e-6 * self.weight and self.max_grip_distance < 1e-4
-                and self.min_joint_limit_margin >= 0 and self.min_collision_distance > 0 and self.min_volume_ratio > 0
-                and self.object_clearance > 0)
+        return not self.failures
+
+    @property
+    def failures(self) -> list[str]:
+        """What fails the check, one phrase each (empty when ok)."""
+        out = []
+        if not self.residual_force <= 1e-6 * self.weight:
+            out.append(f"residual force {self.residual_force:.2e} N above 1e-6 of the weight")
+        if not self.max_grip_distance < 1e-4:
+            out.append(f"a gripped node {self.max_grip_distance * 1e3:.3f} mm from its gripper (0.1 mm allowed)")
+        if not self.min_joint_limit_margin >= 0:
+            out.append(f"a joint {np.degrees(-self.min_joint_limit_margin):.2f} deg past its limit")
+        if not self.min_collision_distance > 0:
+            out.append(f"{self.closest_links[0]} and {self.closest_links[1]} overlap by "
+                       f"{-self.min_collision_distance * 1e3:.2f} mm")
+        if not self.min_volume_ratio > 0:
+            out.append("an element inverted")
+        if not self.object_clearance > 0:
+            out.append(f"the object {-self.object_clearance * 1e3:.2f} mm inside {self.object_clearance_link}")
+        return out
 
     def __str__(self) -> str:
         return (f"residual force {self.residual_force:.2e} N ({self.residual_force / self.weight:.1e} of the weight), "

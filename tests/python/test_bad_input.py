@@ -378,3 +378,23 @@ def test_surface_meshes_that_are_truncated_or_not_finite_are_refused(tmp_path):
     obj.write_text("v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with pytest.raises(ValueError, match="f.obj': vertex \\d+ has a coordinate that is not finite"):
         pliant.load_surface_mesh(str(obj))
+
+
+def test_a_converged_result_that_fails_the_physics_check_is_not_converged():
+    # grips far too soft for the bar: the optimizer meets its target, but the held ends slip
+    scene = pliant.scenes.yumi_bar(stiffness=20.0)
+    scene.core.solve_reference()
+    node = scene.nearest_node(scene.positions.mean(axis=0))
+    objective = scene.objective(scene.node_targets([node], [scene.positions[node] + [0.0, 0.0, 0.001]]))
+    r = pliant.control.minimize(scene, objective, scene.theta0)
+    assert r.mean_error_mm < 0.01
+    assert r.status == pliant.control.OptimizerStatus.PHYSICS_CHECK_FAILED
+    assert "physics check" in r.message and "from its gripper" in r.message, r.message
+    assert scene.validate().failures and not scene.validate().ok
+    # with the default grips the same edit converges and the check is clean
+    good = pliant.scenes.yumi_bar()
+    good.core.solve_reference()
+    objective = good.objective(good.node_targets([node], [good.positions[node] + [0.0, 0.0, 0.001]]))
+    r = pliant.control.minimize(good, objective, good.theta0)
+    assert r.status == pliant.control.OptimizerStatus.CONVERGED, r.brief_report()
+    assert good.validate().failures == []

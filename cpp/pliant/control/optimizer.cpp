@@ -34,6 +34,7 @@ const char* to_string(OptimizerStatus s) {
     case OptimizerStatus::MAX_ITERATIONS: return "MAX_ITERATIONS";
     case OptimizerStatus::TIME_LIMIT: return "TIME_LIMIT";
     case OptimizerStatus::LINE_SEARCH_FAILED: return "LINE_SEARCH_FAILED";
+    case OptimizerStatus::PHYSICS_CHECK_FAILED: return "PHYSICS_CHECK_FAILED";
     case OptimizerStatus::STATICS_FAILED: return "STATICS_FAILED";
     case OptimizerStatus::FAILED: return "FAILED";
   }

@@ -34,7 +34,17 @@ struct OptimizerOptions {
   bool is_valid(std::string* why) const;
 };
 
-enum class OptimizerStatus { CONVERGED, MAX_ITERATIONS, TIME_LIMIT, LINE_SEARCH_FAILED, STATICS_FAILED, FAILED };
+/// PHYSICS_CHECK_FAILED: the optimizer converged, but the state fails the physics check a caller
+/// made of it (pliant.scenes.Scene.validate: grips slipping, a limit or a collision violated).
+enum class OptimizerStatus {
+  CONVERGED,
+  MAX_ITERATIONS,
+  TIME_LIMIT,
+  LINE_SEARCH_FAILED,
+  STATICS_FAILED,
+  FAILED,
+  PHYSICS_CHECK_FAILED
+};
 const char* to_string(OptimizerStatus s);
 
 struct HistoryEntry {
