@@ -255,6 +255,9 @@ def test_ipopt_keeps_to_one_iteration_budget_and_the_time_limit():
     r = control.minimize(scene, objective, scene.theta0, method="ipopt", time_limit=0.05)
     assert r.status.name == "TIME_LIMIT"
     assert time.perf_counter() - t0 < 5
+    # without one given, every method has a finite limit (a run gone astray is reported)
+    for method in control.METHODS:
+        assert control.make_options(method).time_limit == 120.0
 
 
 def test_a_scene_driven_by_a_controller_refuses_other_users():

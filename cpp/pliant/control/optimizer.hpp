@@ -25,7 +25,10 @@ struct OptimizerOptions {
   double gradient_tolerance = 1e-10;    ///< stop when |dO/dtheta|_inf falls below
   double relative_tolerance = 1e-9;     ///< stop when an iteration lowers O by less than this fraction
   double error_tolerance = 0.0;         ///< stop when the mean target error (m) falls below
-  double time_limit = std::numeric_limits<double>::infinity();  ///< seconds
+  /// Seconds a whole minimize() (Ipopt included) may take before it ends as TIME_LIMIT with the
+  /// best point found: a run gone astray is reported rather than left running (2 minutes; the
+  /// default bar's Fig. 5 takes 0.2 s). Infinity disables. Step-by-step use (the controller) has none.
+  double time_limit = 120.0;
   double max_step = 0.2;                ///< largest joint change of one iteration (rad)
   int lbfgs_memory = 8;
   int max_line_search_steps = 20;
