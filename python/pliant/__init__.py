@@ -6,6 +6,15 @@ package re-exports it with a Pythonic layer. Units are SI throughout (m, N, Pa, 
 
 from __future__ import annotations
 
+import os as _os
+
+# The core's element loops run on OpenMP threads (PLIANT_THREADS, default every core). Idle
+# OpenMP threads spin by default, which on a machine whose cores are busy (the controller, the
+# GUI, other users) took the CPU the other threads needed: 2x slower solves on a loaded 2-core
+# machine. Sleeping instead costs microseconds per loop. libgomp reads this when it loads; a
+# value the user set is kept.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 from . import _core
 from . import control, io, mesh, robots, scenes, statics, stream
 from .export import export_state, load_state

@@ -1,11 +1,14 @@
 #include "neo_hookean_energy.hpp"
 
 #include <pliant/common/errors.hpp>
+#include <pliant/common/parallel.hpp>
 #include <pliant/fem/neo_hookean.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 namespace pliant {
 
@@ -67,25 +70,44 @@ double NeoHookeanEnergy::element_energy(Index e, const VecX& x, Vec12* grad, Mat
 }
 
 double NeoHookeanEnergy::value(const VecX& x) const {
+  const Index n = mesh_->num_tets();
+  // a sum per block, the blocks summed in order: the same bits on any number of threads
+  std::vector<double> partial(static_cast<size_t>((n + kElementBlock - 1) / kElementBlock), 0.0);
+  for_each_block(n, kElementBlock, [&](Index b, Index begin, Index end) {
+    double E = 0.0;
+    for (Index e = begin; e < end; ++e) E += element_energy(e, x, nullptr, nullptr, false);
+    partial[static_cast<size_t>(b)] = E;
+  });
   double E = 0.0;
-  for (Index e = 0; e < mesh_->num_tets(); ++e) {
-    const double Ee = element_energy(e, x, nullptr, nullptr, false);
-    if (!std::isfinite(Ee)) return std::numeric_limits<double>::infinity();
-    E += Ee;
+  for (double p : partial) {
+    if (!std::isfinite(p)) return std::numeric_limits<double>::infinity();
+    E += p;
   }
   return E;
 }
 
 void NeoHookeanEnergy::add_gradient(const VecX& x, VecX& g) const {
   const auto& T = mesh_->tets();
-  Vec12 ge;
-  for (Index e = 0; e < mesh_->num_tets(); ++e) {
-    const double Ee = element_energy(e, x, &ge, nullptr, false);
-    if (!std::isfinite(Ee)) {
-      g.setConstant(std::numeric_limits<double>::quiet_NaN());
-      return;
-    }
-    for (int a = 0; a < 4; ++a) g.segment<3>(3 * T(e, a)) += ge.segment<3>(3 * a);
+  const Index n = mesh_->num_tets();
+  // element gradients computed in parallel, a chunk at a time, then added in element order
+  const Index chunk = std::min<Index>(n, 16 * kElementBlock);
+  std::vector<Vec12> ge(static_cast<size_t>(chunk));
+  std::vector<char> finite(static_cast<size_t>((chunk + kElementBlock - 1) / kElementBlock));
+  for (Index start = 0; start < n; start += chunk) {
+    const Index count = std::min(chunk, n - start);
+    for_each_block(count, kElementBlock, [&](Index b, Index begin, Index end) {
+      bool ok = true;
+      for (Index i = begin; i < end; ++i)
+        ok = std::isfinite(element_energy(start + i, x, &ge[static_cast<size_t>(i)], nullptr, false)) && ok;
+      finite[static_cast<size_t>(b)] = ok;
+    });
+    for (Index b = 0; b < (count + kElementBlock - 1) / kElementBlock; ++b)
+      if (!finite[static_cast<size_t>(b)]) {
+        g.setConstant(std::numeric_limits<double>::quiet_NaN());
+        return;
+      }
+    for (Index i = 0; i < count; ++i)
+      for (int a = 0; a < 4; ++a) g.segment<3>(3 * T(start + i, a)) += ge[static_cast<size_t>(i)].segment<3>(3 * a);
   }
 }
 
@@ -115,14 +137,26 @@ void NeoHookeanEnergy::bind(const BlockAssembler& H) {
 void NeoHookeanEnergy::add_hessian(const VecX& x, BlockAssembler& H, bool project_psd) const {
   if (slots_.size() != static_cast<size_t>(mesh_->num_tets()))
     throw std::logic_error("NeoHookeanEnergy::add_hessian before bind");
-  Mat12 he;
-  for (Index e = 0; e < mesh_->num_tets(); ++e) {
-    const double Ee = element_energy(e, x, nullptr, &he, project_psd);
-    if (!std::isfinite(Ee)) continue;  // callers only assemble at admissible states
-    const auto& slots = slots_[static_cast<size_t>(e)];
-    const auto& nodes = slot_nodes_[static_cast<size_t>(e)];
-    for (size_t k = 0; k < 10; ++k)
-      H.add(slots[k], he.block<3, 3>(3 * nodes[k][0], 3 * nodes[k][1]));
+  // element Hessians computed in parallel, a chunk at a time, then added in element order
+  const Index n = mesh_->num_tets();
+  const Index chunk = std::min<Index>(n, 4 * kElementBlock);
+  std::vector<Mat12> he(static_cast<size_t>(chunk));
+  std::vector<char> finite(static_cast<size_t>(chunk));
+  for (Index start = 0; start < n; start += chunk) {
+    const Index count = std::min(chunk, n - start);
+    for_each_block(count, kElementBlock, [&](Index, Index begin, Index end) {
+      for (Index i = begin; i < end; ++i)
+        finite[static_cast<size_t>(i)] =
+            std::isfinite(element_energy(start + i, x, nullptr, &he[static_cast<size_t>(i)], project_psd));
+    });
+    for (Index i = 0; i < count; ++i) {
+      if (!finite[static_cast<size_t>(i)]) continue;  // callers only assemble at admissible states
+      const Index e = start + i;
+      const auto& slots = slots_[static_cast<size_t>(e)];
+      const auto& nodes = slot_nodes_[static_cast<size_t>(e)];
+      for (size_t k = 0; k < 10; ++k)
+        H.add(slots[k], he[static_cast<size_t>(i)].block<3, 3>(3 * nodes[k][0], 3 * nodes[k][1]));
+    }
   }
 }
 

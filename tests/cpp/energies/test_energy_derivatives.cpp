@@ -4,6 +4,8 @@
 #include <pliant/energies/anchor_springs.hpp>
 #include <pliant/energies/gravity_energy.hpp>
 #include <pliant/energies/neo_hookean_energy.hpp>
+#include <pliant/common/parallel.hpp>
+#include <pliant/linalg/block_assembler.hpp>
 #include <pliant/mesh/generators.hpp>
 
 #include <Eigen/Eigenvalues>
@@ -30,6 +32,45 @@ TEST(NeoHookeanEnergy, DerivativesMatchFiniteDifferences) {
     EXPECT_LT(gradient_fd_error(E, x, 1e-8), 1e-6) << "seed " << seed;
     EXPECT_LT(hessian_fd_error(E, x, 1e-8), 1e-6) << "seed " << seed;
   }
+}
+
+TEST(NeoHookeanEnergy, ElementLoopsGiveTheSameBitsOnAnyNumberOfThreads) {
+  // large enough for the loops to run in parallel blocks
+  auto mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.32, 0.03, 0.03), {40, 6, 6}));
+  ASSERT_GE(mesh->num_tets(), 2 * kMinParallelElements);
+  NeoHookeanEnergy E(mesh, Material{50e3, 0.3, 40});
+  const VecX x = perturbed(Eigen::Map<const VecX>(mesh->rest_positions().transpose().eval().data(), 3 * mesh->num_nodes()),
+                           2e-4, 5);
+  BlockAssembler H(mesh->num_nodes());
+  E.declare_pattern(H);
+  H.finalize();
+  E.bind(H);
+  const int saved = element_threads();
+  auto evaluate = [&](int threads) {
+    set_element_threads(threads);
+    VecX g = VecX::Zero(x.size());
+    E.add_gradient(x, g);
+    H.set_zero();
+    E.add_hessian(x, H, false);
+    std::vector<double> h(H.matrix().valuePtr(), H.matrix().valuePtr() + H.matrix().nonZeros());
+    return std::make_tuple(E.value(x), g, h);
+  };
+  const auto [v1, g1, h1] = evaluate(1);
+  const auto [v3, g3, h3] = evaluate(3);
+  set_element_threads(saved);
+  EXPECT_EQ(v1, v3);
+  EXPECT_EQ(g1, g3);
+  EXPECT_EQ(h1, h3);
+  EXPECT_GT(v1, 0.0);
+  // an inverted element anywhere still makes the energy infinite and the gradient NaN
+  VecX bad = x;
+  const Index last = mesh->num_tets() - 1;
+  bad.segment<3>(3 * mesh->tets()(last, 0)) = bad.segment<3>(3 * mesh->tets()(last, 1));
+  EXPECT_TRUE(std::isinf(E.value(bad)));
+  VecX gb = VecX::Zero(x.size());
+  E.add_gradient(bad, gb);
+  EXPECT_TRUE(gb.array().isNaN().all());
+  EXPECT_THROW(set_element_threads(0), std::invalid_argument);
 }
 
 TEST(NeoHookeanEnergy, ProjectedHessianIsPsdAndExactWhereAlreadyPsd) {
