@@ -493,6 +493,10 @@ void bind_control(nb::module_& m) {
       .def_rw("path_memory", &ControllerOptions::path_memory, "path points remembered for restore to retrace")
       .def_rw("idle_wait", &ControllerOptions::idle_wait, "seconds")
       .def_rw("history_limit", &ControllerOptions::history_limit)
+      .def_rw("stall_window", &ControllerOptions::stall_window,
+              "s of unhindered steps over which too little progress ends the optimization (0: never)")
+      .def_rw("stall_fraction", &ControllerOptions::stall_fraction, "objective decrease, relative")
+      .def_rw("stall_error", &ControllerOptions::stall_error, "mean target error decrease (m)")
       .def_rw("interrupt_after", &ControllerOptions::interrupt_after,
               "seconds a step may still run after the targets changed before it is given up");
 

@@ -170,7 +170,9 @@ class Controller:
     the wall clock (scripted sequences run faster than real time; never for a real robot). A step
     still running ``interrupt_after`` seconds after the targets changed is given up and the
     optimizer restarts on the new targets; stop() interrupts at once and leaves the scene at the
-    published state. The scene must not be solved by anyone else while the controller runs.
+    published state. The optimizer stops (``best reachable``) once ``stall_window`` seconds of its
+    steps, not held back by the path, lowered the objective by under 0.2 % and the error by under
+    0.05 mm: along a barrier it could otherwise creep by micrometres for a minute (0 disables). The scene must not be solved by anyone else while the controller runs.
     """
 
     def __init__(self, scene, method: str = "gauss_newton", centerline: bool = False, terms=(),
@@ -179,7 +181,7 @@ class Controller:
                  path_limits: PathLimits | None = None, lead_time: float = 0.25, clock_rate: float = 1.0,
                  target_tolerance: float = 5e-4, snap_tolerance: float = 2e-3, stability_period: float = 0.05,
                  stability_threshold: float | None = None, idle_wait: float = 0.02, interrupt_after: float = 0.25,
-                 **optimizer_options) -> None:
+                 stall_window: float = 1.0, **optimizer_options) -> None:
         self.scene = scene
         self.method = method
         # the thread evaluates its terms while it runs: it gets its own copies of the C++ terms
@@ -210,6 +212,7 @@ class Controller:
         opts.stability_period = float(stability_period)
         opts.idle_wait = float(idle_wait)
         opts.interrupt_after = float(interrupt_after)
+        opts.stall_window = float(stall_window)
         self._core = _ctl.InteractiveController(scene.core, extra, live_centerline, opts)
         self._targets: dict[int, np.ndarray] = {}
         # targets may change from any thread: the mirror and the core change together

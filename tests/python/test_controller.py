@@ -190,8 +190,8 @@ def test_status_words_for_met_and_unreachable_targets(scene):
         assert ctl.state.status_text == "converged" and ctl.state.error < 5e-4
         ctl.set_target(node, scene.positions[node] + [0.0, 0.0, 1.0])  # a metre up: out of reach
         # the grippers end pressed together; along the union of the fitted gripper spheres the
-        # optimizer creeps for about 50 s before it stops (about 11 s with the old hand-placed spheres)
-        assert ctl.wait_settled(90.0)
+        # optimizer creeps by micrometres (for about 30 s more) until the stall rule stops it
+        assert ctl.wait_settled(60.0)
         st = ctl.state
         assert st.status == control.ControlStatus.BEST_REACHABLE and st.error > 0.01, st.status_text
         assert st.active_constraint != control.ActiveConstraint.NONE and st.status_text.startswith("best reachable (")

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <future>
 #include <limits>
 #include <sstream>
@@ -76,6 +77,10 @@ InteractiveController::InteractiveController(std::shared_ptr<ShapeScene> scene,
   require(options.idle_wait > 0 && std::isfinite(options.idle_wait), "idle_wait must be a positive number of seconds");
   require(options.interrupt_after >= 0 && std::isfinite(options.interrupt_after),
           "interrupt_after must be a finite number of seconds >= 0");
+  require(options.stall_window >= 0 && std::isfinite(options.stall_window),
+          "stall_window must be a finite number of seconds >= 0 (0 disables)");
+  require(options.stall_fraction >= 0 && options.stall_fraction < 1, "stall_fraction must lie in [0, 1)");
+  require(options.stall_error >= 0 && std::isfinite(options.stall_error), "stall_error must be a length >= 0 (m)");
   node_targets_ = std::make_shared<NodeTargets>(scene_->mesh().num_nodes(), VecXi(0), MatX3(0, 3), 1.0);
   objective_.add_term(node_targets_);
   if (centerline_) objective_.add_term(centerline_);
@@ -388,6 +393,30 @@ ReturnPlan plan_return(const ReturnRequest& q, const std::atomic<bool>& cancel) 
   return plan;
 }
 
+// The optimizer's progress over its last stall_window seconds of steps the path did not hold back.
+class StallWatch {
+ public:
+  void clear() { samples_.clear(); }
+  // Record a step at controller time t; true when a whole window lies behind it and neither the
+  // objective nor the target error moved enough over it.
+  bool add(double t, double objective, double error, const ControllerOptions& o) {
+    samples_.push_back({t, objective, error});
+    if (!(o.stall_window > 0)) return false;
+    while (samples_.size() > 2 && t - samples_[1].t >= o.stall_window) samples_.pop_front();
+    const Sample& a = samples_.front();
+    if (t - a.t < o.stall_window) return false;
+    const bool flat_objective = a.objective - objective <= o.stall_fraction * std::abs(a.objective);
+    const bool flat_error = !(std::isfinite(a.error) && std::isfinite(error)) || a.error - error <= o.stall_error;
+    return flat_objective && flat_error;
+  }
+
+ private:
+  struct Sample {
+    double t, objective, error;
+  };
+  std::deque<Sample> samples_;
+};
+
 // Where braking at full deceleration brings the path to rest.
 VecX braking_point(const JointPath& path) {
   JointPath p = path;
@@ -508,6 +537,7 @@ void InteractiveController::run() {
       if (crumbs.size() > options_.path_memory) crumbs.erase(crumbs.begin(), crumbs.begin() + crumbs.size() / 4);
     };
     VecX hold;  // while planning a restore: where the path rests before turning back
+    StallWatch stall;
 
     auto bound_to_path = [&] { problem.set_bounds(path.position() - lead, path.position() + lead); };
     auto at_box = [&](const VecX& th) {  // pressed against the lead box (not against a joint limit)
@@ -578,6 +608,7 @@ void InteractiveController::run() {
         if (!started && fired) continue;  // try again with what is staged now (or stop)
         if (!started) throw std::runtime_error("statics failed at the controller's configuration");
         opt->reset_memory();
+        stall.clear();
         done = false;
         checked = false;
       }
@@ -607,9 +638,13 @@ void InteractiveController::run() {
         if (at_box(opt->theta())) {
           // the optimizer wants to go further than the robot can follow yet: let the path move
           wait_for_path = true;
+          stall.clear();  // held back by the path: its slow progress says nothing
           if (s != OptimizerStatus::MAX_ITERATIONS) opt->reset_memory();
         } else if (s != OptimizerStatus::MAX_ITERATIONS) {
           done = true;  // converged, or nothing more to gain now
+        } else if (stall.add(clock.seconds() * options_.clock_rate, opt->value(),
+                             objective_.mean_target_error(scene_->positions()), options_)) {
+          done = true;  // creeping (along a barrier): nothing worth the wait
         }
       }
       advance_path();
@@ -623,10 +658,12 @@ void InteractiveController::run() {
           note_snap(gap);
           sync_to_path();
           done = false;
+          stall.clear();
         }
         if (parked) {
           parked = false;
           done = false;  // let the optimizer confirm (or improve) the restored state
+          stall.clear();
         }
       }
       if (options_.stability_period >= 0 && margin_due && path_time() >= next_margin) {

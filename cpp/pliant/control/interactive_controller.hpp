@@ -61,6 +61,14 @@ struct ControllerOptions {
   /// moved on should not wait for a hard line search on targets that no longer exist. After two
   /// interrupted steps in a row the next runs to its end, so slow steps still progress in a drag.
   double interrupt_after = 0.25;
+  /// The optimizer stops (status BEST_REACHABLE, unless the targets are met) when, over its
+  /// last stall_window controller seconds of steps the path did not hold back, the objective
+  /// fell by less than stall_fraction of itself and the mean target error by less than
+  /// stall_error (m): along a barrier the optimizer can creep for a minute by micrometres (a
+  /// target a metre up: 30 s for the last 0.3 mm of 58.7 mm). 0 for stall_window disables.
+  double stall_window = 1.0;
+  double stall_fraction = 2e-3;
+  double stall_error = 5e-5;
 };
 
 /// What the controller is doing, in the words the GUI, sequences and the CLI share.

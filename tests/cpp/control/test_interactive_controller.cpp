@@ -319,6 +319,12 @@ TEST(InteractiveController, RejectsBadOptionsByName) {
   o = {};
   o.regularization = std::nan("");
   expect_bad(o, "regularization");
+  o = {};
+  o.stall_window = -1;
+  expect_bad(o, "stall_window");
+  o = {};
+  o.stall_fraction = 1.0;
+  expect_bad(o, "stall_fraction");
 }
 
 }  // namespace
