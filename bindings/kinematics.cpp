@@ -170,6 +170,31 @@ void bind_kinematics(nb::module_& m) {
       "model"_a, "data"_a, "q"_a, "link"_a, "out"_a.noconvert(), "offset"_a,
       "frame_jacobian of a frame attached to the link at q into out (6, nq), Fortran order.");
   m.def(
+      "kinematics_into",
+      [](const RobotModel& model, RobotData& data, ConstRef<VecX> q, ConstRef<VecXi> links,
+         nb::ndarray<double, nb::ndim<3>, nb::c_contig, nb::device::cpu> poses,
+         nb::ndarray<double, nb::ndim<3>, nb::c_contig, nb::device::cpu> jacobians) {
+        const auto nq = static_cast<size_t>(model.nq());
+        if (poses.shape(0) != static_cast<size_t>(model.num_links()) || poses.shape(1) != 4 || poses.shape(2) != 4)
+          throw_invalid("kinematics_into: poses must have shape (", model.num_links(), ", 4, 4)");
+        if (jacobians.shape(0) != static_cast<size_t>(links.size()) || jacobians.shape(1) != 6 || jacobians.shape(2) != nq)
+          throw_invalid("kinematics_into: jacobians must have shape (", links.size(), ", 6, ", nq, ")");
+        for (Index i = 0; i < links.size(); ++i)
+          if (links[i] < 0 || links[i] >= model.num_links())
+            throw_out_of_range("kinematics_into: link index ", links[i], " outside [0, ", model.num_links(), ")");
+        update_forward_kinematics(model, data, q);
+        for (size_t i = 0; i < data.link_poses.size(); ++i)
+          Eigen::Map<Mat4>(poses.data() + 16 * i) = data.link_poses[i].matrix();
+        Mat6X J(6, model.nq());
+        using RowMajor6X = Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>;
+        for (Index i = 0; i < links.size(); ++i) {
+          frame_jacobian(model, data, static_cast<int>(links[i]), Eigen::Isometry3d::Identity(), J);
+          Eigen::Map<RowMajor6X>(jacobians.data() + 6 * nq * static_cast<size_t>(i), 6, model.nq()) = J;
+        }
+      },
+      "model"_a, "data"_a, "q"_a, "links"_a, "poses"_a.noconvert(), "jacobians"_a.noconvert(),
+      "World poses of all links (n_links, 4, 4) and the frame Jacobians of `links` (k, 6, nq) at q, in one call.");
+  m.def(
       "point_jacobian_at",
       [](const RobotModel& model, RobotData& data, ConstRef<VecX> q, int link, const Vec3& p) {
         update_forward_kinematics(model, data, q);

@@ -178,7 +178,11 @@ def run_kinematics(repeats: int) -> list[dict]:
         for name in grasp:
             yumi.frame_jacobian(qi, name)
 
-    fns = {"ours": ours, "public": public}
+    def one_call():
+        # the same through the public Robot's one-call form
+        yumi.kinematics(next_q(), grasp)
+
+    fns = {"ours": ours, "public": public, "one_call": one_call}
     try:
         import pinocchio as pin
     except ImportError:
@@ -199,7 +203,8 @@ def run_kinematics(repeats: int) -> list[dict]:
 
         fns["pinocchio"] = theirs
     times = _median_call_us(fns, n // 4)
-    for key, label in (("ours", "pliant (private _core calls)"), ("public", "pliant Robot API (public)")):
+    for key, label in (("ours", "pliant (private _core calls)"), ("public", "pliant Robot API (public)"),
+                       ("one_call", "pliant Robot.kinematics (one call)")):
         wall, cpu = times[key]
         rows.append({"case": "yumi 14 dof", "implementation": label, "fk_us": float("nan"), "fk_frames_us": wall,
                      "fk_frames_cpu_us": cpu, "points_jacobian_us": float("nan"),

@@ -76,6 +76,7 @@ class Robot:
         self._link_lookup = {**self._link_index, **{i: i for i in range(model.num_links)}}
         self._poses_shape = (model.num_links, 4, 4)
         self._jacobian_shape = (6, model.nq)
+        self._link_sets: dict[tuple, np.ndarray] = {}  # Robot.kinematics: link sets resolved to indices
 
     # --- construction -------------------------------------------------------------------------
     @classmethod
@@ -169,6 +170,27 @@ class Robot:
         except (ValueError, TypeError):
             self._call(_kin.link_poses_into, q, out)
         return out
+
+    def kinematics(self, q, links) -> tuple[np.ndarray, np.ndarray]:
+        """Forward kinematics and frame Jacobians in one call (one crossing into C++, for loops
+        that need both at every q): the world transforms of all links (n_links, 4, 4) and the
+        (k, 6, nq) Jacobians of the frames of ``links`` (names or indices), as
+        :meth:`forward_kinematics` and :meth:`frame_jacobian` give them."""
+        key = links if isinstance(links, tuple) else tuple(links) if isinstance(links, list) else None
+        index = self._link_sets.get(key) if key is not None else None
+        if index is None:  # resolved once per set of links: a loop calls this with the same ones
+            if isinstance(links, (str, int, np.integer)):
+                raise TypeError("links must be a sequence of link names or indices, e.g. [left, right]")
+            index = np.array([self.link_index(link) for link in links], dtype=np.int64).reshape(-1)
+            if key is not None and len(self._link_sets) < 64:
+                self._link_sets[key] = index
+        poses = np.empty(self._poses_shape)
+        jacobians = np.empty((index.size, 6, self.model.nq))
+        try:
+            _kin.kinematics_into(self.model, self._data, q, index, poses, jacobians)
+        except (ValueError, TypeError):
+            self._call(_kin.kinematics_into, q, index, poses, jacobians)
+        return poses, jacobians
 
     def link_pose(self, q, link: str | int) -> np.ndarray:
         """(4, 4) world pose of one link at q."""

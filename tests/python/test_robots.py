@@ -114,6 +114,31 @@ def test_jacobians_match_finite_differences(yumi):
                 np.testing.assert_allclose(F[3:, k], [W[2, 1], W[0, 2], W[1, 0]], atol=1e-8)
 
 
+def test_kinematics_in_one_call_equals_the_separate_calls(yumi):
+    rng = np.random.default_rng(3)
+    links = ["gripper_l_grasp", "yumi_link_4_r", "gripper_r_grasp"]
+    for _ in range(3):
+        q = random_q(yumi, rng)
+        poses, jacobians = yumi.kinematics(q, links)
+        np.testing.assert_array_equal(poses, yumi.forward_kinematics(q))
+        assert jacobians.shape == (3, 6, 14)
+        for k, link in enumerate(links):
+            np.testing.assert_array_equal(jacobians[k], yumi.frame_jacobian(q, link))
+        poses[:] = np.nan  # results are the caller's: the next call is not affected
+        again, _ = yumi.kinematics(q, links)
+        assert np.isfinite(again).all()
+    by_index, _ = yumi.kinematics(q, tuple(yumi.link_index(name) for name in links))
+    np.testing.assert_array_equal(by_index, yumi.forward_kinematics(q))
+    with pytest.raises(TypeError, match="sequence of link"):
+        yumi.kinematics(q, "gripper_l_grasp")
+    with pytest.raises(KeyError, match="no link"):
+        yumi.kinematics(q, ["no_such_link"])
+    with pytest.raises(ValueError, match="14 entries"):
+        yumi.kinematics(q[:3], links)
+    with pytest.raises(ValueError, match="NaN"):
+        yumi.kinematics(np.full(14, np.nan), links)
+
+
 def test_collision_distance_jacobian_matches_finite_differences(yumi):
     q = yumi.configurations["reference"]
     d = yumi.collision_distances(q)
