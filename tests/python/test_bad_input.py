@@ -381,6 +381,16 @@ def test_surface_meshes_that_are_truncated_or_not_finite_are_refused(tmp_path):
     obj.write_text("v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with pytest.raises(ValueError, match="f.obj': vertex \\d+ has a coordinate that is not finite"):
         pliant.load_surface_mesh(str(obj))
+    # an OBJ cut short (assimp drops the broken record and loads a smaller mesh)
+    whole = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
+    obj.write_text(whole)
+    assert pliant.load_surface_mesh(str(obj)).faces.shape == (4, 3)
+    obj.write_text(whole[:-3])
+    with pytest.raises(ValueError, match="f.obj' line 8: a face needs at least three vertices, got 2"):
+        pliant.load_surface_mesh(str(obj))
+    obj.write_text(whole + "v 0.5 0.")
+    with pytest.raises(ValueError, match="f.obj' line 9: a vertex needs three coordinates"):
+        pliant.load_surface_mesh(str(obj))
 
 
 def test_a_converged_result_that_fails_the_physics_check_is_not_converged():

@@ -10,8 +10,10 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -66,6 +68,35 @@ void check_stl_complete(const std::string& path) {
     throw_invalid("load_surface_mesh: '", path, "' is an ASCII STL without its closing 'endsolid': truncated?");
 }
 
+// assimp also drops what it cannot read of an OBJ (a face cut to two vertices, a vertex to two
+// coordinates), so a file cut short loads as a smaller mesh: check each vertex and face record.
+void check_obj_records(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return;  // assimp reports unreadable files itself
+  std::string line;
+  for (long number = 1; std::getline(in, line); ++number) {
+    std::istringstream words(line);
+    std::string kind;
+    if (!(words >> kind) || (kind != "v" && kind != "f")) continue;
+    std::vector<std::string> items;
+    for (std::string w; words >> w && w[0] != '#';) items.push_back(w);
+    if (kind == "v") {
+      bool numbers = items.size() >= 3;
+      for (size_t i = 0; numbers && i < 3; ++i) {
+        char* end = nullptr;
+        std::strtod(items[i].c_str(), &end);
+        numbers = end != items[i].c_str() && *end == '\0';
+      }
+      if (!numbers)
+        throw_invalid("load_surface_mesh: '", path, "' line ", number, ": a vertex needs three coordinates, got '",
+                      line, "' (truncated?)");
+    } else if (items.size() < 3) {
+      throw_invalid("load_surface_mesh: '", path, "' line ", number, ": a face needs at least three vertices, got ",
+                    items.size(), " (truncated?)");
+    }
+  }
+}
+
 }  // namespace
 
 SurfaceMesh load_surface_mesh(const std::string& path) {
@@ -73,6 +104,7 @@ SurfaceMesh load_surface_mesh(const std::string& path) {
     std::string ext = path.size() >= 4 ? path.substr(path.size() - 4) : "";
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
     if (ext == ".stl") check_stl_complete(path);
+    if (ext == ".obj") check_obj_records(path);
   }
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(
