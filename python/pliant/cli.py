@@ -301,6 +301,23 @@ def cmd_mesh(args) -> int:
     return meshgen.main(args)
 
 
+def cmd_tetrahedralize(args) -> int:
+    from .mesh import save_mesh
+    from .tetrahedralize import parse_size, tetrahedralize
+
+    size = parse_size(args.size)
+    out = Path(args.out) if args.out else Path(args.surface).with_suffix(".msh")
+    if out.suffix.lower() not in (".msh", ".vtu", ".mesh"):
+        raise UsageError(f"--out must end in .msh, .vtu or .mesh, got {out}")
+    check_output_file(str(out), "--out")
+    if not Path(args.surface).is_file():
+        raise UsageError(f"{args.surface}: no such surface file")
+    mesh, quality = tetrahedralize(args.surface, size, remesh_surface=not args.keep_surface)
+    save_mesh(out, mesh)
+    print(f"{out}: {quality}")
+    return EXIT_OK
+
+
 def cmd_robot_spheres(args) -> int:
     from . import sphere_fitting
 
@@ -403,6 +420,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     meshgen.add_arguments(m)
     m.set_defaults(func=cmd_mesh)
+    msub = m.add_subparsers(dest="mesh_command", metavar="ACTION")
+    tz = msub.add_parser("tetrahedralize", help="fill a closed surface (STL, OBJ, PLY, ...) with tetrahedra",
+                         description="Fill a closed surface with tetrahedra through Gmsh (pip install gmsh) and "
+                                     "print the mesh's quality (element count, smallest dihedral angle, volume "
+                                     "against the enclosed volume). An open, non-manifold or degenerate surface is "
+                                     "refused with what is wrong.")
+    tz.add_argument("surface", metavar="SURFACE", help="the surface file, in metres")
+    tz.add_argument("--size", required=True, metavar="LENGTH", help="element size: 5mm, 0.5cm or 0.005 (m)")
+    tz.add_argument("--out", metavar="PATH", help="output mesh (.msh, .vtu, .mesh; default SURFACE with .msh)")
+    tz.add_argument("--keep-surface", action="store_true",
+                    help="keep the surface's own triangles instead of remeshing it at --size")
+    tz.set_defaults(func=cmd_tetrahedralize)
 
     rb = sub.add_parser("robot", help="robot descriptions: fit collision spheres to a URDF's link meshes",
                         description="Tools for robot descriptions.")
