@@ -151,21 +151,34 @@ TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
   }
 }
 
+// A state to return to: the controller started, the middle node lifted 2 cm and settled there.
+struct Lifted {
+  Index node;
+  Vec3 first;         // the middle node's target
+  ControllerState a;  // the settled state
+  VecXi nodes;        // {node} and {first}, as restore() takes them
+  MatX3 targets;
+};
+
+Lifted lift_and_settle(InteractiveController& ctl, const ShapeScene& scene) {
+  Lifted l;
+  l.node = middle_node(scene);
+  l.first = start_lifting_the_middle(ctl, scene, 0.02);
+  l.a = sample_until_settled(ctl, 20.0).samples.back();
+  l.nodes = VecXi::Constant(1, l.node);
+  l.targets = l.first.transpose();
+  return l;
+}
+
 TEST(InteractiveController, RestoreReturnsToAnEarlierState) {
   auto scene = bar_scene();
   ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {}, nullptr, opt);
-  const Index node = middle_node(*scene);
-  const Vec3 first = start_lifting_the_middle(ctl, *scene, 0.02);
-  const ControllerState a = sample_until_settled(ctl, 20.0).samples.back();
+  const auto [node, first, a, nodes, targets] = lift_and_settle(ctl, *scene);
   ASSERT_EQ(a.status, ControlStatus::CONVERGED) << a.status_text;
   ctl.set_target(node, first + Vec3(0.0, 0.0, -0.04));
   const ControllerState b = sample_until_settled(ctl, 20.0).samples.back();
   ASSERT_GT((b.theta - a.theta).cwiseAbs().maxCoeff(), 1e-2);
-  VecXi nodes(1);
-  nodes << node;
-  MatX3 targets(1, 3);
-  targets.row(0) = first.transpose();
   ctl.restore(a.theta, a.x, nodes, targets, MatX3(0, 3));
   const Samples back = sample_until_settled(ctl, 20.0);
   const ControllerState c = back.samples.back();
@@ -187,14 +200,8 @@ TEST(InteractiveController, ARestoreWhileMovingBrakesThenReturnsAndANewEditAband
   auto scene = bar_scene();
   ControllerOptions opt = gauss_newton_options();
   InteractiveController ctl(scene, {}, nullptr, opt);
-  const Index node = middle_node(*scene);
-  const Vec3 first = start_lifting_the_middle(ctl, *scene, 0.02);
-  const ControllerState a = sample_until_settled(ctl, 20.0).samples.back();
+  const auto [node, first, a, nodes, targets] = lift_and_settle(ctl, *scene);
   ASSERT_EQ(a.status, ControlStatus::CONVERGED) << a.status_text;
-  VecXi nodes(1);
-  nodes << node;
-  MatX3 targets(1, 3);
-  targets.row(0) = first.transpose();
   // undo while the robot is on its way to a far target: it comes to rest, then goes back
   ctl.set_target(node, first + Vec3(0.0, 0.0, -0.06));
   Samples run;
