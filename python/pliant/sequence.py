@@ -38,10 +38,13 @@ from __future__ import annotations
 import csv
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+from . import yaml_input
 
 __all__ = ["Sequence", "Step", "SequenceError", "load_sequence", "run_sequence", "SequenceResult"]
 
@@ -53,49 +56,6 @@ TARGET_KEYS = {"node", "near", "target", "offset"}
 
 class SequenceError(ValueError):
     """A malformed sequence file: the message names the file, line and the offending key or value."""
-
-
-#: Largest sequence file read, and most YAML nodes it may expand to through aliases: a posing
-#: session is a few hundred steps; these bounds stop an alias "bomb" before it takes the memory.
-MAX_FILE_BYTES = 16 * 2**20
-MAX_YAML_NODES = 200_000
-#: Tags whose values safe YAML builds as plain data; anything else (``!!python/...``, custom
-#: ``!seconds``) is refused with its line.
-_PLAIN_TAGS = {"tag:yaml.org,2002:" + t for t in ("str", "int", "float", "bool", "null", "map", "seq", "timestamp")}
-
-
-def _check_nodes(path, root) -> None:
-    """Refuse tags that are not plain data, recursive aliases, and documents whose aliases expand
-    to more than MAX_YAML_NODES nodes, counting each alias' expansion without building it."""
-    size: dict[int, int] = {}
-    open_nodes: set[int] = set()
-    stack = [(root, False)]
-    while stack:
-        node, children_done = stack.pop()
-        key = id(node)
-        if isinstance(node, yaml.MappingNode):
-            children = [c for pair in node.value for c in pair]
-        elif isinstance(node, yaml.SequenceNode):
-            children = list(node.value)
-        else:
-            children = []
-        if children_done:
-            open_nodes.discard(key)
-            size[key] = 1 + sum(size[id(c)] for c in children)
-            if size[key] > MAX_YAML_NODES:
-                _err(path, node, f"YAML aliases expand this value to more than {MAX_YAML_NODES:,} nodes")
-            continue
-        if key in size:
-            continue
-        if node.tag not in _PLAIN_TAGS:
-            _err(path, node, f"unsupported YAML tag {node.tag!r}: a sequence holds plain values only")
-        open_nodes.add(key)
-        stack.append((node, True))
-        for c in children:
-            if id(c) in open_nodes:
-                _err(path, c, "recursive YAML alias (a value that contains itself)")
-            if id(c) not in size:
-                stack.append((c, False))
 
 
 @dataclass
@@ -120,67 +80,22 @@ class Sequence:
     name: str
 
 
-def _err(path, node, msg):
-    line = node.start_mark.line + 1 if node is not None else 0
-    raise SequenceError(f"{path}:{line}: {msg}")
-
-
-def _py(node):
-    return yaml.safe_load(yaml.serialize(node)) if node is not None else None
-
-
-def _number(path, node, what, positive=False):
-    v = _py(node)
-    if isinstance(v, str) and isinstance(node, yaml.ScalarNode) and node.style is None:
-        try:  # YAML 1.1 reads an unquoted 1e-3 (no dot) as a string; it is plainly a number
-            v = float(v)
-        except ValueError:
-            pass
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
-        _err(path, node, f"{what} must be a {'positive ' if positive else ''}finite number, got {v!r}")
-    return float(v)
-
-
-def _point(path, node, what):
-    v = _py(node)
-    if not isinstance(v, list) or len(v) != 3 or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                                                         and np.isfinite(c) for c in v):
-        _err(path, node, f"{what} must be 3 finite numbers [x, y, z] in metres, got {v!r}")
-    return np.array(v, dtype=np.float64)
-
-
-def _mapping(path, node, what):
-    if not isinstance(node, yaml.MappingNode):
-        _err(path, node, f"{what} must be a mapping")
-    items = {}
-    for k, v in node.value:
-        if k.value in items:
-            _err(path, k, f"duplicate key {k.value!r} in {what} (first on line {items[k.value][0].start_mark.line + 1})")
-        items[k.value] = (k, v)
-    return items
-
-
-def _check_keys(path, items, allowed, what):
-    for key, (knode, _) in items.items():
-        if key not in allowed:
-            _err(path, knode, f"unknown key {key!r} in {what} (expected one of: {', '.join(sorted(allowed))})")
+# the shared readers (pliant.yaml_input), raising SequenceError
+_err = partial(yaml_input.fail, error=SequenceError)
+_py = yaml_input.value
+_number = partial(yaml_input.number, error=SequenceError)
+_point = partial(yaml_input.point, error=SequenceError)
+_mapping = partial(yaml_input.mapping, error=SequenceError)
+_check_keys = partial(yaml_input.check_keys, error=SequenceError)
 
 
 def _scene_mapping(path, node) -> dict:
     """A scene given by files: {bar_mesh} for YuMi with another bar, or {urdf, grasp_links, ...}."""
     items = _mapping(path, node, "the scene")
     _check_keys(path, items, SCENE_KEYS, "the scene")
-    here = Path(path).parent
 
     def file(key):
-        vn = items[key][1]
-        v = _py(vn)
-        if not isinstance(v, str):
-            _err(path, vn, f"scene: {key} must be a file path, got {v!r}")
-        f = Path(v) if Path(v).is_absolute() else here / v
-        if not f.is_file():
-            _err(path, vn, f"scene: {key} file {str(f)!r} does not exist")
-        return str(f)
+        return yaml_input.file_path(path, items[key][1], f"scene: {key}", SequenceError)
 
     scene = {k: file(k) for k in ("bar_mesh", "urdf", "collision_spheres") if k in items}
     if "urdf" not in items:
@@ -233,24 +148,9 @@ def _name(path, node) -> str:
 def load_sequence(path) -> Sequence:
     """Parse and check a sequence file. @raises SequenceError, FileNotFoundError."""
     path = str(path)
-    if Path(path).is_dir():
-        raise SequenceError(f"{path}: is a directory, not a sequence file")
-    if Path(path).stat().st_size > MAX_FILE_BYTES:
-        raise SequenceError(f"{path}: {Path(path).stat().st_size:,} bytes; a sequence file is at most {MAX_FILE_BYTES:,}")
-    try:
-        text = Path(path).read_bytes().decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise SequenceError(f"{path}: not UTF-8 text (byte {e.start})") from None
-    try:
-        root = yaml.compose(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise SequenceError(f"{path}:{mark.line + 1 if mark else 0}: malformed YAML: {getattr(e, 'problem', e)}") from None
-    except RecursionError:
-        raise SequenceError(f"{path}: YAML nested too deeply") from None
+    root = yaml_input.read_document(path, "a sequence file", SequenceError)
     if root is None:
         raise SequenceError(f"{path}:1: empty sequence file")
-    _check_nodes(path, root)
     top = _mapping(path, root, "the sequence")
     if "stream" in top:
         _err(path, top["stream"][0], "streaming is chosen when the sequence runs (pliant pose --stream TARGET, "
