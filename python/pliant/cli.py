@@ -77,6 +77,8 @@ def _default_bar_body(mesh_path: str | None, cells_across: int | None):
 def cmd_demo(args) -> int:
     if args.statics:
         return _statics_demo(args)
+    if args.scene is not None:
+        return _scene_demo(args)
     if args.cells_across is not None and args.mesh is not None:
         raise UsageError("--mesh and --cells-across are exclusive")
     if args.cells_across is not None and args.cells_across < 1:
@@ -120,6 +122,39 @@ def cmd_demo(args) -> int:
     if plot:
         _convergence_plot(r, plot)
         print(f"  plot              {plot}")
+    if args.export:
+        scene.export(args.export, objective)
+        print(f"  exported          {args.export}")
+    return EXIT_OK if r.status.name == "CONVERGED" else EXIT_FAILED
+
+
+def _scene_demo(args) -> int:
+    """``pliant demo --scene FILE``: any object from a scene file, its middle lifted by 2 cm."""
+    if args.mesh or args.cells_across is not None:
+        raise UsageError("--mesh and --cells-across are for the default bar; the scene file names its mesh")
+    if args.method not in ("gauss_newton", "lbfgs", "bfgs", "ipopt"):
+        raise UsageError(f"unknown --method {args.method!r}")
+    check_output_file(args.export, "--export")
+    from . import control
+    from .scenes import load_scene
+
+    t0 = time.perf_counter()
+    scene = load_scene(args.scene)
+    setup = time.perf_counter() - t0
+    grips = ", ".join(f"{name} {count} nodes" for name, count in scene.info["grips"].items())
+    print(f"pliant demo: {scene.name} from {args.scene}")
+    print(f"  scene             {scene.mesh.num_nodes} nodes, {scene.mesh.num_tets} tetrahedra, grips: {grips}; "
+          f"solved at theta0 in {setup * 1e3:.0f} ms")
+    print(f"  at rest           {scene.validate()}")
+    node = scene.nearest_node(scene.positions.mean(axis=0))
+    target = scene.positions[node] + [0.0, 0.0, 0.02]
+    objective = scene.objective(scene.node_targets([node], [target]))
+    r = control.minimize(scene, objective, scene.theta0, method=args.method, max_iterations=args.max_iterations)
+    print(f"  target            node {node} (nearest the middle) 20 mm up; optimizer {args.method}")
+    print(f"  status            {r.status.name}{' (' + r.message + ')' if r.message else ''}")
+    print(f"  iterations        {r.iterations} ({r.statics_solves} statics solves), {r.wall_time * 1e3:.0f} ms")
+    print(f"  mean error        {r.history[0].error * 1e3:.2f} mm -> {r.mean_error_mm:.3f} mm")
+    print(f"  check             {scene.validate()}")
     if args.export:
         scene.export(args.export, objective)
         print(f"  exported          {args.export}")
@@ -223,7 +258,11 @@ def cmd_gui(args) -> int:
 
     if args.urdf is None and (args.grasp_links or args.spheres or args.theta0):
         raise UsageError("--grasp-links, --spheres and --theta0 go with --urdf")
-    if args.urdf is not None:
+    if args.scene not in ("bar", "frame"):
+        if args.urdf is not None or args.mesh:
+            raise UsageError("a scene file names its robot and mesh: --urdf and --mesh go with --scene bar")
+        scene = scenes.load_scene(args.scene)
+    elif args.urdf is not None:
         if args.scene != "bar":
             raise UsageError("--urdf makes a bar scene: the bar held between the --grasp-links")
         if not args.grasp_links:
@@ -369,6 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--statics", action="store_true", help="the statics-only demo (bar under gravity)")
     d.add_argument("--mesh", metavar="PATH", help="use this bar mesh (.msh, .vtu, .mesh) instead")
     d.add_argument("--cells-across", type=int, metavar="N", help="generate a bar with N cells across")
+    d.add_argument("--scene", metavar="FILE",
+                   help="a scene file (any object and robot, see pliant.scene_file): its middle node lifted 2 cm")
     d.set_defaults(func=cmd_demo)
 
     ps = sub.add_parser("pose", help="run a posing sequence (YAML) and write its results folder",
@@ -390,7 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the centre-line curve; the optimizer runs continuously and can stream "
                                    "to the simulated or real YuMi. Bound to 127.0.0.1 unless --host says "
                                    "otherwise.")
-    g.add_argument("--scene", choices=("bar", "frame"), default="bar", help="bar (default) or frame")
+    g.add_argument("--scene", default="bar", metavar="bar|frame|FILE",
+                   help="bar (default), frame, or a scene file (YAML: any object, see pliant.scene_file)")
     g.add_argument("--mesh", metavar="PATH", help="a bar mesh (.msh, .vtu, .mesh) instead of the default")
     g.add_argument("--urdf", metavar="FILE", help="another robot: a URDF file (its mesh visuals are drawn; "
                                                    "package:// found as for `pliant robot spheres`)")

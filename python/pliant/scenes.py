@@ -339,3 +339,23 @@ def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiff
     if not summary.converged:
         raise RuntimeError(f"yumi_frame: statics at theta0 failed: {summary.brief_report()}")
     return scene
+
+
+def load_scene(path, statics: StaticsOptions | None = None) -> Scene:
+    """The scene a scene file describes (any object, any robot; format in :mod:`pliant.scene_file`),
+    solved at its theta0. Raises SceneFileError (a ValueError naming the file and line) for a bad
+    file, RuntimeError when statics at theta0 fails."""
+    from .scene_file import read_scene_file
+
+    d = read_scene_file(path)
+    held = sum(len(nodes) for _, _, nodes in d.grips)
+    K = d.stiffness if d.stiffness is not None else grip_stiffness(d.mesh, d.material, d.gravity, held)
+    core = control.ShapeScene(d.robot.model, d.mesh, d.material, d.gravity, K, d.theta0,
+                              statics if statics is not None else StaticsOptions())
+    for name, link, nodes in d.grips:
+        core.add_grip(name, d.robot.link_index(link), nodes)
+    scene = Scene(d.robot, d.mesh, d.material, d.gravity, core, d.name, d.axis, d.info)
+    summary = core.solve_reference()
+    if not summary.converged:
+        raise RuntimeError(f"{d.path}: statics at theta0 failed: {summary.brief_report()} (do the grips hold it?)")
+    return scene

@@ -2,7 +2,8 @@
 
 Format (all keys but ``steps`` optional; SI units, times in seconds from the start)::
 
-    scene: yumi_bar            # yumi_bar | yumi_frame | {bar_mesh: path/to/bar.msh}
+    scene: yumi_bar            # yumi_bar | yumi_frame | {bar_mesh: path/to/bar.msh} | part.yaml
+    # (a scene file: any object and robot, see pliant.scene_file)
     # or any two-armed robot holding a bar (paths relative to this file; reference in rad,
     # default the robot's zero configuration clamped into its limits):
     #   scene: {urdf: robot.urdf, grasp_links: [left_tool, right_tool], reference: [...],
@@ -161,9 +162,16 @@ def load_sequence(path) -> Sequence:
     scene = "yumi_bar"
     if "scene" in top:
         sv = _py(top["scene"][1])
-        if isinstance(sv, str):
+        if isinstance(sv, str) and sv.lower().endswith((".yaml", ".yml")):
+            from .scene_file import read_scene_file
+
+            scene_file = yaml_input.file_path(path, top["scene"][1], "scene", SequenceError)
+            read_scene_file(scene_file)  # its mistakes are found now, with its own file and line
+            scene = {"scene_file": scene_file}
+        elif isinstance(sv, str):
             if sv not in ("yumi_bar", "yumi_frame"):
-                _err(path, top["scene"][1], f"unknown scene {sv!r} (yumi_bar, yumi_frame or {{bar_mesh: PATH}})")
+                _err(path, top["scene"][1], f"unknown scene {sv!r} (yumi_bar, yumi_frame, a scene file "
+                                            "FILE.yaml or {bar_mesh: PATH})")
             scene = sv
         elif isinstance(sv, dict):
             scene = _scene_mapping(path, top["scene"][1])
@@ -282,6 +290,8 @@ def _build_scene(seq: Sequence):
 
     if seq.scene == "yumi_frame":
         return scenes.yumi_frame()
+    if isinstance(seq.scene, dict) and "scene_file" in seq.scene:
+        return scenes.load_scene(seq.scene["scene_file"])
     if isinstance(seq.scene, dict):
         mesh = load_mesh(seq.scene["bar_mesh"]) if "bar_mesh" in seq.scene else None
         if "urdf" not in seq.scene:
