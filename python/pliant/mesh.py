@@ -75,6 +75,65 @@ def make_bar(cells_across: int = 3, length: float = BAR_LENGTH, width: float = B
     return make_box(size=[length, width, width], cells=[along, cells_across, cells_across])
 
 
+def _kuhn_solid(points: np.ndarray, corners: np.ndarray) -> TetMesh:
+    """Tetrahedra of hexahedral cells ((m, 8) node indices, corner k at grid offset (k & 1,
+    k >> 1 & 1, k >> 2 & 1)), six per cell around its 0-7 diagonal (the Kuhn split, which conforms
+    across cells sharing a face), positively oriented, unused points dropped."""
+    tets = np.concatenate([corners[:, [0, 1 << a, (1 << a) + (1 << b), 7]]
+                           for a, b in ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))])
+    p = points[tets]
+    negative = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) < 0
+    tets[negative] = tets[negative][:, [0, 2, 1, 3]]
+    used = np.unique(tets)
+    remap = np.full(len(points), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return TetMesh(np.ascontiguousarray(points[used]), np.ascontiguousarray(remap[tets]))
+
+
+def _grid_corners(shape, periodic_y: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j, k) cell indices and their (m, 8) corner node indices on an (nx+1, ny+1, nz+1) node
+    grid (ny node columns when periodic in j: the last cell wraps to the first)."""
+    nx, ny, nz = shape
+    my = ny if periodic_y else ny + 1
+    node = lambda i, j, k: (i * my + (j % my if periodic_y else j)) * (nz + 1) + k  # noqa: E731
+    i, j, k = (a.reshape(-1) for a in np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"))
+    corners = np.stack([node(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2 & 1)) for c in range(8)], axis=1)
+    return np.stack([i, j, k], axis=1), corners
+
+
+def make_u_part(span: float = 0.30, arm_length: float = 0.15, width: float = 0.03, thickness: float = 0.02,
+                cell: float = 0.01) -> TetMesh:
+    """A U-shaped part in the x-y plane: two arms along +x whose centre lines are ``span`` apart
+    (at y = +-span/2), from x = -cell (so a gripper at the origin of each arm holds its last 2
+    cells) to x = arm_length - cell, joined by a base ``width`` wide at their far end; section
+    ``width`` x ``thickness`` (z centred on 0); cubic cells of about ``cell`` (m)."""
+    if not (span > 2 * width and arm_length > 2 * width and width > 0 and thickness > 0 and cell > 0):
+        raise ValueError("make_u_part: need span > 2 width, arm_length > 2 width and positive sizes")
+    nx, ny, nz = (max(1, int(round(v / cell))) for v in (arm_length, span + width, thickness))
+    w = max(1, int(round(width / cell)))
+    (i, j, k), corners = (lambda c, r: (c.T, r))(*_grid_corners((nx, ny, nz)))
+    keep = (j < w) | (j >= ny - w) | (i >= nx - w)  # the two arms and the base
+    gx, gy, gz = np.meshgrid(np.linspace(-cell, arm_length - cell, nx + 1), np.linspace(-(span + width) / 2,
+                             (span + width) / 2, ny + 1), np.linspace(-thickness / 2, thickness / 2, nz + 1), indexing="ij")
+    points = np.stack([gx.reshape(-1), gy.reshape(-1), gz.reshape(-1)], axis=1)
+    return _kuhn_solid(points, corners[keep])
+
+
+def make_ring(radius: float = 0.15, width: float = 0.02, thickness: float = 0.02, segments: int = 96,
+              cells_across: int = 2) -> TetMesh:
+    """A ring around the z axis: mean radius ``radius``, radial ``width`` x axial ``thickness``
+    section with ``cells_across`` cells each way, ``segments`` cells around."""
+    if not (0 < width < 2 * radius and thickness > 0 and segments >= 8 and cells_across >= 1):
+        raise ValueError("make_ring: need 0 < width < 2 radius, thickness > 0, segments >= 8, cells_across >= 1")
+    n = int(cells_across)
+    _, corners = _grid_corners((n, int(segments), n), periodic_y=True)
+    r, phi, z = np.meshgrid(np.linspace(radius - width / 2, radius + width / 2, n + 1),
+                            np.arange(segments) * (2 * np.pi / segments),
+                            np.linspace(-thickness / 2, thickness / 2, n + 1), indexing="ij")
+    points = np.stack([(r * np.cos(phi)).reshape(-1), (r * np.sin(phi)).reshape(-1), z.reshape(-1)], axis=1)
+    return _kuhn_solid(points, corners)
+
+
 def load_mesh(path: str | PathLike, fix_orientation: bool = False) -> TetMesh:
     """Read a tetrahedral mesh from Gmsh ``.msh``, VTK ``.vtu`` or Medit ``.mesh``.
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .mesh import DEFAULT_BAR_FILE, DEFAULT_FRAME_FILE, make_bar, make_square_frame, save_mesh
+from .mesh import (DEFAULT_BAR_FILE, DEFAULT_FRAME_FILE, make_bar, make_box, make_ring, make_square_frame,
+                   make_u_part, save_mesh)
 
 #: name -> (generator, description), the recipes of meshes/README.md
 RECIPES = {
@@ -23,6 +24,19 @@ RECIPES = {
         lambda: make_square_frame(0.33, 0.03, 0.015, cells_across=3, layers=2),
         "make_square_frame(outer_size=0.33, bar_width=0.03, thickness=0.015, cells_across=3, layers=2)",
     ),
+    # example objects other than bars, each with a scene file beside it (objects/*.yaml)
+    "objects/u_part.msh": (
+        lambda: make_u_part(span=0.30, arm_length=0.15, width=0.03, thickness=0.02, cell=0.01),
+        "make_u_part(span=0.30, arm_length=0.15, width=0.03, thickness=0.02, cell=0.01)",
+    ),
+    "objects/ring.msh": (
+        lambda: make_ring(radius=0.15, width=0.02, thickness=0.02, segments=96, cells_across=2),
+        "make_ring(radius=0.15, width=0.02, thickness=0.02, segments=96, cells_across=2)",
+    ),
+    "objects/plate.msh": (
+        lambda: make_box(size=[0.32, 0.08, 0.01], cells=[32, 8, 1]),
+        "make_box(size=[0.32, 0.08, 0.01], cells=[32, 8, 1])",
+    ),
 }
 
 
@@ -37,6 +51,7 @@ def main(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for name, (make, recipe) in RECIPES.items():
         mesh = make()
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
         save_mesh(out / name, mesh)
         print(f"{out / name}: {mesh.num_nodes} nodes, {mesh.num_tets} tets  <- {recipe}")
     return 0

@@ -3,6 +3,7 @@ default bar described as a file is the default scene bit for bit; every mistake 
 its file and line."""
 
 import shutil
+from pathlib import Path
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 import pliant
+import pliant.sequence
 from pliant.mesh import mesh_path, make_box, save_mesh
 from pliant.scene_file import SceneFileError
 
@@ -145,3 +147,25 @@ def test_a_sequence_names_a_scene_file(folder):
     write(folder, BAR.replace("gripper_r_grasp", "gripper_x"), "bad.yaml")
     with pytest.raises(SceneFileError, match=r"bad.yaml:13: grip 'right'"):
         pliant.sequence.load_sequence(write(folder, seq_text.replace("scene.yaml", "bad.yaml"), "seq3.yaml"))
+
+
+@pytest.mark.parametrize("name, grips", [("u_part", 36), ("ring", 15), ("plate", 54)])
+def test_the_shipped_example_objects_are_held_and_posed(name, grips):
+    folder = pliant.data.meshes_dir() / "objects"
+    scene = pliant.scenes.load_scene(folder / f"{name}.yaml")
+    assert scene.name == name and scene.info["grips"] == {"left": grips, "right": grips}
+    report = scene.validate()  # an equilibrium, the grips holding within 0.1 mm, no collision
+    assert report.ok, report.failures
+    node = scene.nearest_node(scene.positions.mean(axis=0))
+    target = scene.positions[node] + [0.0, 0.0, 0.02]
+    r = pliant.control.minimize(scene, scene.objective(scene.node_targets([node], [target])))
+    assert r.status == pliant.control.OptimizerStatus.CONVERGED and r.mean_error_mm < 0.5, r.brief_report()
+    seq = pliant.sequence.load_sequence(pliant.data.meshes_dir() / "sequences" / f"{name}.yaml")
+    assert Path(seq.scene["scene_file"]).resolve() == (folder / f"{name}.yaml").resolve()
+
+
+def test_the_u_part_sequence_reaches_its_targets(tmp_path):
+    seq = pliant.sequence.load_sequence(pliant.data.meshes_dir() / "sequences" / "u_part.yaml")
+    result = pliant.sequence.run_sequence(seq, tmp_path / "out", time_scale=0.25)
+    assert result.final_status == "converged" and result.final_error < 5e-4, (result.final_status, result.final_error)
+    assert result.peak_speed_ratio() <= 1.0 + 1e-9
