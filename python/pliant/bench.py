@@ -62,9 +62,10 @@ def argparse_suppress():
 
 def _statics_case(cells_across: int, repeats: int) -> dict:
     """One statics case, run in its own process so its peak memory is its own."""
-    from .cli import _default_bar_body
+    from .mesh import default_bar, make_bar
+    from .scenes import anchored_bar
 
-    body = _default_bar_body(None, cells_across) if cells_across != 3 else _default_bar_body(None, None)
+    body = anchored_bar(make_bar(cells_across) if cells_across != 3 else default_bar())
     rest = np.ascontiguousarray(body.mesh.rest_positions)
     anchors = body.anchors[0]
     targets0 = np.array(anchors.targets)
@@ -118,6 +119,12 @@ def run_case_in_subprocess(module_args: list[str], label: str) -> dict:
         raise RuntimeError(f"{label} failed:\n{out.stderr.strip()}")
     print(f"  done: {label}", file=sys.stderr, flush=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run_control_scaling(quick: bool = False) -> list[dict]:
+    """The control benchmark's scaling cases (pliant.bench_control.scaling_case), one process each."""
+    return [run_case_in_subprocess(["pliant.bench_control", str(c)], f"scaling {c}x{c}")
+            for c in ((3, 6) if quick else (3, 6, 12))]
 
 
 def run_statics(sizes, repeats: int) -> list[dict]:
@@ -299,7 +306,7 @@ def main(args) -> int:
             from . import bench_control
 
             print("pliant bench control (shape control; see pliant.bench_control for the cases)", flush=True)
-            rows = bench_control.run(args.quick) + bench_control.run_scaling(args.quick)
+            rows = bench_control.run(args.quick) + run_control_scaling(args.quick)
             columns = bench_control.COLUMNS
         for r in rows:
             r["suite"] = suite

@@ -20,28 +20,11 @@ import time
 import numpy as np
 
 from . import control, scenes
+from .control import time_to_1_percent
 from .mesh import make_bar
+from .scenes import s_curve
 
-S_AMPLITUDE = 0.025
 METHODS = ("gauss_newton", "lbfgs", "bfgs", "ipopt")
-
-
-def s_curve(centre: control.CenterlineTarget, lift: float = 0.0, amplitude: float = S_AMPLITUDE) -> np.ndarray:
-    """The Fig. 5 target: the bar's rest centre line plus a vertical S of ``amplitude`` (m)."""
-    rest = centre.rest_centers
-    s = np.linspace(0.0, 1.0, 100)
-    curve = rest[0] + np.outer(s, rest[-1] - rest[0])
-    curve[:, 2] += amplitude * np.sin(2 * np.pi * s) + lift
-    return curve
-
-
-def time_to_1_percent(result) -> float:
-    """Seconds until the mean error first came within 1% of its final value (m)."""
-    final = result.history[-1].error
-    for h in result.history:
-        if h.error <= final * 1.01 + 1e-12:
-            return h.time
-    return result.history[-1].time
 
 
 def _row(case, method, r, extra=None):
@@ -111,13 +94,6 @@ def scaling_case(cells: int) -> dict:
     return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r,
                 {"ms_per_iteration": per_it * 1e3,
                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0})
-
-
-def run_scaling(quick: bool = False) -> list[dict]:
-    from .bench import run_case_in_subprocess
-
-    return [run_case_in_subprocess(["pliant.bench_control", str(c)], f"scaling {c}x{c}")
-            for c in ((3, 6) if quick else (3, 6, 12))]
 
 
 COLUMNS = [

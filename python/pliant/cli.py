@@ -53,25 +53,22 @@ def _positive_finite(value: float, option: str) -> float:
     return value
 
 
-def _default_bar_body(mesh_path: str | None, cells_across: int | None):
-    import pliant
+def _statics_bar(mesh_path: str | None, cells_across: int | None):
+    """The anchored bar of ``pliant demo --statics``: the shipped mesh, a file or a refinement."""
+    from .mesh import default_bar, load_mesh, make_bar
+    from .scenes import anchored_bar
 
     if mesh_path is not None and cells_across is not None:
         raise UsageError("--mesh and --cells-across are exclusive")
     if mesh_path is not None:
-        mesh = pliant.load_mesh(mesh_path)
+        mesh = load_mesh(mesh_path)
     elif cells_across is not None:
         if cells_across < 1:
             raise UsageError("--cells-across must be >= 1")
-        mesh = pliant.make_bar(cells_across)
+        mesh = make_bar(cells_across)
     else:
-        mesh = pliant.default_bar()
-    body = pliant.ElasticBody(mesh)
-    lo, hi = mesh.bbox_min[0], mesh.bbox_max[0]
-    # each end is held over its last 2 cm, as the grippers will hold it
-    ends = body.nodes_where(lambda X: (X[:, 0] <= lo + 0.02 + 1e-9) | (X[:, 0] >= hi - 0.02 - 1e-9))
-    body.anchor(ends)
-    return body
+        mesh = default_bar()
+    return anchored_bar(mesh)
 
 
 def cmd_demo(args) -> int:
@@ -87,7 +84,7 @@ def cmd_demo(args) -> int:
     check_output_file(args.export, "--export")
     import numpy as np
 
-    from . import bench_control, control, scenes
+    from . import control, scenes
     from .mesh import load_mesh, make_bar
 
     mesh = load_mesh(args.mesh) if args.mesh else (make_bar(args.cells_across) if args.cells_across else None)
@@ -95,20 +92,20 @@ def cmd_demo(args) -> int:
     scene = scenes.yumi_bar(mesh=mesh)
     setup = time.perf_counter() - t_setup
     centre = scene.centerline_target()
-    centre.set_curve(bench_control.s_curve(centre))
+    centre.set_curve(scenes.s_curve(centre))
     objective = scene.objective(centre)
     print("pliant demo: YuMi bends the 320 mm foam bar toward an S-shaped centre-line (the paper's Fig. 5)",
           flush=True)
     print(f"  scene             {scene.mesh.num_nodes} nodes, {scene.mesh.num_tets} tetrahedra, "
           f"{len(scene.core.grip_nodes)} gripped nodes, 14 joints ({setup * 1e3:.0f} ms to set up)")
     print(f"  target            {centre.num_stations} centre-line stations, S of "
-          f"{bench_control.S_AMPLITUDE * 1e3:.0f} mm amplitude; optimizer {args.method}", flush=True)
+          f"{scenes.S_AMPLITUDE * 1e3:.0f} mm amplitude; optimizer {args.method}", flush=True)
     r = control.minimize(scene, objective, scene.theta0, method=args.method, max_iterations=args.max_iterations)
     report = scene.validate()
     print(f"  status            {r.status.name}{' (' + r.message + ')' if r.message else ''}")
     print(f"  iterations        {r.iterations} ({r.statics_solves} statics solves)")
     print(f"  mean error        {r.history[0].error * 1e3:.2f} mm -> {r.mean_error_mm:.3f} mm")
-    print(f"  time              {r.wall_time * 1e3:.0f} ms ({bench_control.time_to_1_percent(r) * 1e3:.0f} ms "
+    print(f"  time              {r.wall_time * 1e3:.0f} ms ({control.time_to_1_percent(r) * 1e3:.0f} ms "
           "to within 1% of the final error)")
     print(f"  check             {report}")
     print("  joint angles (deg)")
@@ -148,7 +145,7 @@ def _convergence_plot(result, path) -> None:
 
 def _statics_demo(args) -> int:
     check_output_file(args.export, "--export")
-    body = _default_bar_body(args.mesh, args.cells_across)
+    body = _statics_bar(args.mesh, args.cells_across)
     mesh = body.mesh
     t0 = time.perf_counter()
     s = body.solve()

@@ -38,7 +38,7 @@ __all__ = [
     "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
     "Smoothness", "StabilityBarrier", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
     "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "ControllerFailed", "PathLimits", "JointPath",
-    "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",
+    "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "time_to_1_percent", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",
 ]
 
 
@@ -81,6 +81,15 @@ ActiveConstraint = _ctl.ActiveConstraint
 #: controller's published path and the EGM streamer use by default
 DEFAULT_VELOCITY_SCALE = _ctl.DEFAULT_VELOCITY_SCALE
 DEFAULT_RAMP_TIME = _ctl.DEFAULT_RAMP_TIME
+
+
+def time_to_1_percent(result: OptimizationResult) -> float:
+    """Seconds until the mean error first came within 1% of its final value."""
+    final = result.history[-1].error
+    for h in result.history:
+        if h.error <= final * 1.01 + 1e-12:
+            return h.time
+    return result.history[-1].time
 
 
 def softest_frequency(margin: float) -> float:

@@ -12,9 +12,39 @@ import numpy as np
 
 from . import control, export, robots
 from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
-from .statics import Material, StaticsOptions, STANDARD_GRAVITY, object_weight, weight_floor_stiffness
+from .statics import (ElasticBody, Material, StaticsOptions, STANDARD_GRAVITY, object_weight,
+                      weight_floor_stiffness)
 
-__all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "robot_bar", "place_mesh", "grip_stiffness"]
+__all__ = ["Scene", "ValidationReport", "yumi_bar", "yumi_frame", "robot_bar", "place_mesh", "grip_stiffness",
+           "anchored_bar", "s_curve", "S_AMPLITUDE"]
+
+#: Amplitude (m) of the paper's Fig. 5 S-shaped centre-line target.
+S_AMPLITUDE = 0.025
+
+
+def s_curve(centre: control.CenterlineTarget, lift: float = 0.0, amplitude: float = S_AMPLITUDE) -> np.ndarray:
+    """The Fig. 5 target, (100, 3) points (m): the bar's rest centre line plus a vertical S of
+    ``amplitude`` (m), all of it raised by ``lift`` (m)."""
+    rest = centre.rest_centers
+    s = np.linspace(0.0, 1.0, 100)
+    curve = rest[0] + np.outer(s, rest[-1] - rest[0])
+    curve[:, 2] += amplitude * np.sin(2 * np.pi * s) + lift
+    return curve
+
+
+def anchored_bar(mesh: TetMesh | None = None, hold_length: float = 0.02) -> ElasticBody:
+    """The bar alone (default: the shipped 1458-tet bar, along its local x) held by anchor springs
+    over the last ``hold_length`` (m) of each end, as the grippers hold it: the statics scene
+    without a robot."""
+    mesh = default_bar() if mesh is None else mesh
+    body = ElasticBody(mesh)
+    lo, hi = mesh.bbox_min[0], mesh.bbox_max[0]
+    if not hi - lo > 2 * hold_length:
+        raise ValueError(f"the bar is {(hi - lo) * 1e3:.1f} mm long: too short to hold "
+                         f"{hold_length * 1e3:.1f} mm of each end with free length between them")
+    ends = body.nodes_where(lambda X: (X[:, 0] <= lo + hold_length + 1e-9) | (X[:, 0] >= hi - hold_length - 1e-9))
+    body.anchor(ends)
+    return body
 
 
 def grip_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY, gripped_nodes: int | None = None) -> float:

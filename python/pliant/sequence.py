@@ -518,7 +518,7 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
 
 
 def _apply_step(s: Step, ctl, uses_centerline: bool, ramps: list, edit_windows: list) -> None:
-    from . import bench_control
+    from .scenes import s_curve
 
     x = ctl.state.x
     if s.clear:
@@ -534,7 +534,7 @@ def _apply_step(s: Step, ctl, uses_centerline: bool, ramps: list, edit_windows: 
             ctl.set_target(node, end)
     if s.centerline is not None:
         if isinstance(s.centerline, tuple):
-            curve = bench_control.s_curve(ctl.centerline, amplitude=s.centerline[1])
+            curve = s_curve(ctl.centerline, amplitude=s.centerline[1])
         else:
             curve = s.centerline
         ctl.set_centerline(curve)

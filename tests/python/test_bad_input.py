@@ -242,7 +242,7 @@ def test_a_bar_too_short_for_two_grips_says_so():
 
 def test_ipopt_keeps_to_one_iteration_budget_and_the_time_limit():
     from pliant import control, scenes
-    from pliant.bench_control import s_curve
+    from pliant.scenes import s_curve
 
     scene = scenes.yumi_bar()
     centre = scene.centerline_target()

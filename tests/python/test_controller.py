@@ -8,7 +8,7 @@ import pytest
 
 import pliant
 from pliant import control
-from pliant.bench_control import s_curve
+from pliant.scenes import s_curve
 
 
 @pytest.fixture()

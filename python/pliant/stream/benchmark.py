@@ -52,7 +52,8 @@ P99_TARGET = 0.5e-3  # s
 
 
 def run(duration: float = 60.0, progress: bool = True, realtime_priority: int = 0) -> tuple[list[dict], dict]:
-    from . import YUMI_HOME, loopback
+    from .testbed import loopback
+    from .yumi import YUMI_HOME
 
     amplitude, frequency = 0.2, 0.25  # rad, Hz: within the default limits, always moving
     sign = np.where(np.arange(14) % 2 == 0, 1.0, -1.0)
@@ -152,7 +153,7 @@ def _storm(streamer, sim) -> None:
 
 
 def _scenarios() -> list[Scenario]:
-    from . import MciState, RapidExecState
+    from .._core.stream import MciState, RapidExecState
 
     def stop_rapid(streamer, sim):
         sim.set_execution_state("left", mci=MciState.MCI_STOPPED, rapid=RapidExecState.RAPID_STOPPED)
@@ -199,7 +200,7 @@ FAULT_COLUMNS = [
 ]
 
 def _sine(amplitude: float, frequency: float):
-    from . import YUMI_HOME
+    from .yumi import YUMI_HOME
 
     sign = np.where(np.arange(14) % 2 == 0, 1.0, -1.0)
     t0 = time.monotonic()
@@ -230,7 +231,7 @@ def _moving(streamer, fraction: float = 0.5) -> bool:
 
 
 def _errored(streamer) -> bool:
-    from . import ChannelState
+    from .._core.stream import ChannelState
 
     return any(s == ChannelState.ERROR for s in streamer.state.values())
 
@@ -268,7 +269,7 @@ def _row(name: str, streamer, sim, stop: tuple[float, float, bool], end: str, sp
 
 def run_fault(sc: Scenario, quick: bool, realtime_priority: int = 0, nominal_duration: float | None = None) -> dict:
     """One row: a fresh loopback, the scenario's timeline while the arms move, a smooth stop."""
-    from . import loopback
+    from .testbed import loopback
 
     rt = int(realtime_priority)
     scale = 0.5 if quick else 1.0
@@ -301,7 +302,8 @@ def run_fault(sc: Scenario, quick: bool, realtime_priority: int = 0, nominal_dur
 
 def run_with_exit(quick: bool) -> dict:
     """Leave a ``with EgmStreamer(...)`` block while both arms move (the README's pattern)."""
-    from . import EgmStreamer, SimulatedController
+    from .simulator import SimulatedController
+    from .streamer import EgmStreamer
 
     start = (time.monotonic(), _cpu())
     target = _sine(0.6, 0.4)

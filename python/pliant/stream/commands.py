@@ -125,7 +125,7 @@ def main(args) -> int:
 
 # ---------------------------------------------------------------------------------------------
 def cmd_sim(args) -> int:
-    from . import SimulatedController
+    from .simulator import SimulatedController
 
     if not args.rate > 0:
         raise UsageError("--rate must be positive")
@@ -172,7 +172,7 @@ def cmd_sim(args) -> int:
 # ---------------------------------------------------------------------------------------------
 def _load_targets(args) -> np.ndarray:
     """(n, 14) targets in radians from --pose / --joints / --file."""
-    from . import YUMI_HOME
+    from .yumi import YUMI_HOME
 
     if args.pose == "home":
         return YUMI_HOME.reshape(1, 14).copy()
@@ -207,7 +207,8 @@ def _load_targets(args) -> np.ndarray:
 
 
 def cmd_run(args) -> int:
-    from . import ChannelState, EgmStreamer
+    from .._core.stream import ChannelState
+    from .streamer import EgmStreamer
 
     targets = _load_targets(args)
     if not args.rate > 0:
