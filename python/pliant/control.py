@@ -7,9 +7,10 @@ joint limits and self-collision; :func:`minimize` finds the joint angles. Units:
 
 from __future__ import annotations
 
+import atexit
 import copy
-
 import threading
+import weakref
 
 import numpy as np
 
@@ -25,7 +26,6 @@ ClearanceBarrier = _ctl.ClearanceBarrier
 Smoothness = _ctl.Smoothness
 StabilityBarrier = _ctl.StabilityBarrier
 UserTerm = _ctl.UserTerm
-Objective = _ctl.Objective
 Barrier = _ctl.Barrier
 OptimizerOptions = _ctl.OptimizerOptions
 OptimizerMethod = _ctl.OptimizerMethod
@@ -33,6 +33,32 @@ OptimizerStatus = _ctl.OptimizerStatus
 OptimizationResult = _ctl.OptimizationResult
 
 METHODS = ("lbfgs", "bfgs", "gauss_newton", "ipopt")
+
+# A Python term held by a C++ object (an Objective, a controller's thread) is an edge the garbage
+# collector cannot see: a term class defined in a module that also holds the objective keeps
+# that module's globals, and with them every scene and controller, alive past the interpreter's
+# end (nanobind then reports them as leaked). The holders are released before modules go down.
+_holders_of_python_terms: weakref.WeakSet = weakref.WeakSet()
+
+
+@atexit.register
+def _release_python_terms() -> None:
+    for holder in list(_holders_of_python_terms):
+        holder._release_python_terms()
+
+
+class Objective(_ctl.Objective):
+    __doc__ = _ctl.Objective.__doc__
+
+    def add_term(self, term: ObjectiveTerm) -> None:
+        super().add_term(term)
+        if isinstance(term, UserTerm):
+            _holders_of_python_terms.add(self)
+
+    def _release_python_terms(self) -> None:
+        for term in self.terms:
+            if isinstance(term, UserTerm):
+                self.remove_term(term)
 
 __all__ = [
     "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
@@ -210,6 +236,8 @@ class Controller:
         opts.idle_wait = float(idle_wait)
         opts.interrupt_after = float(interrupt_after)
         self._core = _ctl.InteractiveController(scene.core, extra, live_centerline, opts)
+        if any(isinstance(t, UserTerm) for t in extra):
+            _holders_of_python_terms.add(self)
         self._targets: dict[int, np.ndarray] = {}
         # targets may change from any thread: the mirror and the core change together
         self._targets_lock = threading.Lock()
@@ -238,6 +266,12 @@ class Controller:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+    def _release_python_terms(self) -> None:
+        # at exit only: the C++ controller (which holds the terms) goes, the thread stopped first
+        core, self._core = self._core, None
+        if core.running:
+            core.stop()
 
     @property
     def running(self) -> bool:

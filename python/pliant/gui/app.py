@@ -10,6 +10,7 @@ controller's latest published state, so the page never waits on a solve.
 
 from __future__ import annotations
 
+import atexit
 import threading
 import time
 from typing import Callable
@@ -105,6 +106,9 @@ class GuiApp:
             self._plot_thread = threading.Thread(target=self._repeat, args=(0.5, self.redraw_plot, "plot"),
                                                  daemon=True, name="pliant-gui-plot")
             self._plot_thread.start()
+            # left open at exit, the app is closed before the interpreter goes down: its drawing
+            # threads hold it, and a thread frozen at exit keeps the scene and controller alive
+            atexit.register(self.close)
         return self
 
     def serve(self, duration: float | None = None) -> None:
@@ -119,6 +123,7 @@ class GuiApp:
 
     def close(self) -> None:
         """Stop streaming (the arms hold), the controller and the server."""
+        atexit.unregister(self.close)
         self._stop.set()
         for t in (self._thread, self._plot_thread):
             # a Ctrl-C inside start() can come between making a thread and starting it

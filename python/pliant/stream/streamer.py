@@ -3,6 +3,7 @@ read from Python."""
 
 from __future__ import annotations
 
+import atexit
 import sys
 import threading
 import time
@@ -121,6 +122,10 @@ class EgmStreamer:
             self._poller_stop.clear()
             self._poller = threading.Thread(target=self._deliver_events, name="pliant-egm-events", daemon=True)
             self._poller.start()
+            # a streamer still running at exit: its event thread (which holds it) ends first, so
+            # the streamer is freed and stopped like any other (else it would outlive the
+            # interpreter, its C++ part never destroyed)
+            atexit.register(self._stop_poller)
         return self
 
     def stop(self, timeout: float | None = None) -> bool:
@@ -144,6 +149,7 @@ class EgmStreamer:
 
     def _stop_poller(self) -> None:
         if self._poller is not None:
+            atexit.unregister(self._stop_poller)
             self._poller_stop.set()
             self._poller.join()
             self._poller = None
