@@ -96,19 +96,43 @@ def test_surface_picking():
     assert s.pick(x, [0, 0, 0], [0, 0, 0]) is None
 
 
+def hex_rgb(color: str) -> np.ndarray:
+    return np.array([int(color[k:k + 2], 16) for k in (1, 3, 5)])
+
+
+def shade_columns(img) -> int:
+    """Columns of an error-plot image where the edit shading shows over at least 20 pixels."""
+    from pliant.gui.plot import EDIT_COLOR
+
+    rgb = img[..., :3].astype(float) * (255.0 if img.dtype != np.uint8 else 1.0)
+    shade = np.all(np.abs(rgb - hex_rgb(EDIT_COLOR)) < 12, axis=2)
+    return int(np.sum(shade.sum(axis=0) >= 20))
+
+
 def test_error_plot_image():
-    from pliant.gui.plot import edit_spans, render_error_trace
+    from matplotlib.figure import Figure
+
+    from pliant.gui.plot import CURVE_COLOR, EDIT_COLOR, draw_error_trace, edit_spans, render_error_trace
 
     assert edit_spans([1.0, 1.1, 1.2, 3.0, 3.05]) == [(1.0, 1.2), (3.0, 3.05)]
     assert edit_spans([]) == []
-    t = np.linspace(0, 10, 200)
-    img = render_error_trace(t, 5 + 4 * np.sin(t), changes=[2.0, 2.1], size=(360, 220))
-    assert img.shape == (220, 360, 3) and img.dtype == np.uint8
-    orange = np.all(np.abs(img.astype(int) - [255, 140, 0]) < 40, axis=2)
-    shade = np.all(np.abs(img.astype(int) - [255, 217, 168]) < 12, axis=2)
-    assert orange.sum() > 300 and shade.sum() > 200
+    # the shading is a different colour from the curve: pale, and not its hue
+    assert np.abs(hex_rgb(EDIT_COLOR) - hex_rgb(CURVE_COLOR)).max() > 150
+    t = np.linspace(100, 110, 200)  # a session running for a while: the axis counts back from now
+    ax = Figure().add_subplot()
+    draw_error_trace(ax, t, 5 + 4 * np.sin(t), changes=[102.0, 102.1])
+    assert ax.get_xlim() == (-60.0, 0.0)
+    (line,) = ax.get_lines()
+    assert line.get_xdata()[-1] == 0.0 and line.get_xdata()[0] == pytest.approx(-10.0)
+    (span,) = ax.patches
+    x0, x1 = span.get_x(), span.get_x() + span.get_width()
+    assert x0 < -7.9 and x1 > -7.9 and x1 - x0 >= 0.02 * 60  # the edit of 0.1 s as a visible band
+    img = render_error_trace(t, 5 + 4 * np.sin(t), changes=[102.0, 102.1], size=(360, 180))
+    assert img.shape == (180, 360, 3) and img.dtype == np.uint8
+    orange = np.all(np.abs(img.astype(int) - hex_rgb(CURVE_COLOR)) < 40, axis=2)
+    assert orange.sum() > 300 and shade_columns(img) >= 3
     empty = render_error_trace([], [])
-    assert not np.any(np.all(np.abs(empty.astype(int) - [255, 140, 0]) < 40, axis=2))
+    assert not np.any(np.all(np.abs(empty.astype(int) - hex_rgb(CURVE_COLOR)) < 40, axis=2))
 
 
 # --- the editing session ----------------------------------------------------------------------
@@ -221,6 +245,57 @@ def test_session_optimizer_switch_keeps_the_targets(session):
     assert session.state().error < 1e-3
 
 
+def end_faces_pushed_together(scene, distance):
+    """The nodes of both end faces of a bar, and targets moving them ``distance`` (m) toward each other."""
+    X, axis = scene.positions, scene.axis
+    along = (X - X.mean(axis=0)) @ axis
+    first, last = np.flatnonzero(along < along.min() + 1e-6), np.flatnonzero(along > along.max() - 1e-6)
+    targets = np.concatenate([X[first] + distance * axis, X[last] - distance * axis])
+    return np.concatenate([first, last]), targets
+
+
+def test_session_stability_threshold_reconfigures_from_the_state_reached(session):
+    """Compressed by 25 mm the bar buckles (margin ~1700 from ~7300 1/s^2); a threshold of 4000
+    set then holds it back (best reachable, stability), cleared it buckles again. Each change
+    restarts the controller from where the robot and bar are, with the same targets."""
+    from pliant import control
+
+    assert session.stability_threshold is None  # off by default
+    nodes, targets = end_faces_pushed_together(session.scene, 0.025)
+    for n, p in zip(nodes, targets):
+        session.add_target(int(n), p)
+    assert wait_for(lambda: session.settled, 60)
+    free = session.state()
+    assert free.status_text == "converged" and free.stability_margin < 2500
+    session.set_stability_threshold(4000.0)
+    assert wait_for(lambda: not session.switching, 30)
+    first = session.state()  # the new controller starts from the state reached, not from theta0
+    assert np.max(np.abs(first.theta - free.theta)) < 0.01 < np.max(np.abs(free.theta - session.scene.theta0))
+    assert session.stability_threshold == 4000.0 and session.error_message is None
+    assert wait_for(lambda: session.settled, 60)
+    held = session.state()
+    assert held.status == control.ControlStatus.BEST_REACHABLE
+    assert held.active_constraint == control.ActiveConstraint.STABILITY
+    assert held.stability_margin > 1.2 * free.stability_margin and held.error > free.error
+    assert sorted(session.targets) == sorted(int(n) for n in nodes)
+    np.testing.assert_allclose(np.array([session.targets[int(n)] for n in nodes]), targets)
+    session.set_stability_threshold(None)
+    assert wait_for(lambda: not session.switching and session.settled, 60)
+    assert session.stability_threshold is None
+    assert session.state().status_text == "converged" and session.state().stability_margin < 2500
+
+
+def test_session_rejects_bad_stability_thresholds(session):
+    for bad, message in ((0.0, "positive finite margin"), (-3000.0, "positive finite margin"),
+                         (float("nan"), "positive finite margin"), (float("inf"), "positive finite margin"),
+                         ("high", "must be a number"), ([3000.0], "must be a number")):
+        with pytest.raises(ValueError, match=message):
+            session.set_stability_threshold(bad)
+        with pytest.raises(ValueError, match=message):
+            ShapingSession(session.scene, stability_threshold=bad)  # refused before it makes a controller
+    assert session.stability_threshold is None and not session.switching
+
+
 def test_concurrent_optimizer_switches_end_with_one_controller(session):
     import threading
 
@@ -248,7 +323,7 @@ def test_a_dead_controller_is_reported():
             raise ArithmeticError("the user term broke")
 
     class Session(ShapingSession):
-        def _make_controller(self, method):
+        def _make_controller(self, method, stability_threshold):
             return control.Controller(self.scene, method=method, terms=[Failing("failing")])
 
     s = Session(scenes.yumi_bar())
@@ -361,28 +436,56 @@ def project(camera, point, width, height):
 
 
 @pytest.fixture(scope="module")
-def browser_app():
+def browser():
     assert CHROMIUM is not None, "Debian's chromium is needed for the GUI tests (.ci/setup.sh installs it)"
     from playwright.sync_api import sync_playwright
 
-    app = GuiApp(scenes.yumi_bar(), port=0).start()
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM,
-                                     args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
-        page = browser.new_page(viewport={"width": 1200, "height": 800})
-        errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(app.url)
-        page.wait_for_selector("canvas", timeout=60000)
-        assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
-        client = next(iter(app.server.get_clients().values()))
-        assert wait_for(lambda: client.camera.image_width > 0, 30)
-        assert wait_for(lambda: drawn(screenshot(page)), 60), "the first frames"
+        b = pw.chromium.launch(executable_path=CHROMIUM,
+                               args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
         try:
-            yield app, page, client, errors
+            yield b
         finally:
-            browser.close()
-            app.close()
+            b.close()
+
+
+def open_page(browser, app):
+    """A page on the app in a 1200 x 900 window (the size the panel must fit), once the first
+    frames are drawn: (page, client, page errors)."""
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(app.url)
+    page.wait_for_selector("canvas", timeout=60000)
+    assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
+    client = next(iter(app.server.get_clients().values()))
+    assert wait_for(lambda: client.camera.image_width > 0, 30)
+    assert wait_for(lambda: drawn(screenshot(page)), 60), "the first frames"
+    return page, client, errors
+
+
+@pytest.fixture(scope="module")
+def browser_app(browser):
+    app = GuiApp(scenes.yumi_bar(), port=0).start()
+    try:
+        page, client, errors = open_page(browser, app)
+        yield app, page, client, errors
+    finally:
+        app.close()
+
+
+def panel_overflow(page) -> float:
+    """How many pixels of the panel's content lie below its visible part (0: nothing cut off)."""
+    return page.evaluate("""() => {
+        const v = document.querySelector('.mantine-ScrollArea-viewport');
+        return v.scrollHeight - v.clientHeight; }""")
+
+
+def text_overflows(page) -> list:
+    """(value, overflow px) of every visible panel input whose text is wider than the input."""
+    return page.evaluate("""() => [...document.querySelectorAll('input')]
+        .filter(e => e.offsetParent !== null && e.scrollWidth > e.clientWidth)
+        .map(e => [e.value, e.scrollWidth - e.clientWidth])""")
 
 
 def screenshot(page):
@@ -452,6 +555,8 @@ def test_page_renders_robot_and_mesh(browser_app):
     assert bar_pixels > 500, f"the bar is not visible ({bar_pixels} bar-coloured pixels)"
     assert grey > 5000, f"the robot is not visible ({grey} grey pixels)"
     assert page.get_by_text("Mean target error").count() == 1
+    assert page.get_by_text("In centre-line mode drag the curve's points").count() == 1  # a bar has one
+    assert panel_overflow(page) <= 0
     assert not errors, errors
 
 
@@ -495,6 +600,11 @@ def test_dragging_a_handle_moves_its_target_and_undo_restores_it(browser_app):
     assert not errors, errors
 
 
+def field_text(value: float) -> str:
+    """How a panel number field of step 0.001 shows a value: 3 decimals, no trailing zeros."""
+    return f"{value:.3f}".rstrip("0").rstrip(".")
+
+
 def target_fields(page, shown):
     """The three number inputs of the panel's "Target (m)", found by the values they show."""
     inputs = page.locator("input")
@@ -508,7 +618,7 @@ def test_typing_the_selected_target_moves_it(browser_app):
     session = app.session
     (node, before), = session.targets.items()
     app._select(node)  # as a click on its handle does
-    shown = [f"{v:.3f}" for v in before]
+    shown = [field_text(v) for v in before]
     assert wait_for(lambda: target_fields(page, shown) is not None, 10), "the panel does not show the target"
     z = target_fields(page, shown)[2]
     z.fill(f"{before[2] + 0.02:.3f}")  # one input event (typing key by key passes through partial values)
@@ -518,6 +628,78 @@ def test_typing_the_selected_target_moves_it(browser_app):
     np.testing.assert_allclose(session.targets[node][:2], before[:2])
     page.get_by_role("button", name="Undo").click()
     assert wait_for(lambda: np.linalg.norm(session.targets[node] - before) < 1e-9, 10)
+    assert not errors, errors
+
+
+def test_negative_target_values_fit_their_fields(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    (node, before), = session.targets.items()
+    session.begin_edit()
+    session.move_target(node, [before[0], -0.2334, -0.1])
+    app._select(node)
+    assert wait_for(lambda: target_fields(page, [field_text(before[0]), "-0.233", "-0.1"]) is not None, 10), \
+        "the panel does not show the target"
+    assert text_overflows(page) == []  # "-0.233" whole, not cut to "-0.23"
+    assert panel_overflow(page) <= 0  # a target selected, the panel still fits the window
+    assert session.undo()
+    assert not errors, errors
+
+
+def test_error_plot_shades_the_edits(browser_app):
+    """The plot in the page shows the edits as bands, not as lines one pixel wide."""
+    app, page, client, errors = browser_app
+    session = app.session
+    session.begin_edit()
+    node, p = next(iter(session.targets.items()))
+    session.move_target(node, p + [0.0, 0.0, 0.005])
+    count = session.trace.count
+    assert wait_for(lambda: session.trace.count > count + 5, 10)
+    updates = app.plot_updates
+    assert wait_for(lambda: app.plot_updates > updates + 1, 10), "the error plot is not redrawn"
+    time.sleep(0.5)  # the browser shows the new image
+    box = page.evaluate("""() => { const img = [...document.querySelectorAll('img')].find(i => i.naturalWidth === 360);
+                                   const r = img.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }""")
+    img = screenshot(page)
+    x0, y0, x1, y1 = (int(round(v)) for v in box)
+    assert shade_columns(img[y0:y1, x0:x1]) >= 3
+    assert session.undo()
+    assert not errors, errors
+
+
+def test_deselecting_hides_the_target_fields(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    (node, target), = session.targets.items()
+    app._select(node)
+    shown = [field_text(v) for v in target]
+    assert wait_for(lambda: target_fields(page, shown) is not None, 10)
+    page.get_by_role("button", name="Remove target").click()
+    assert wait_for(lambda: session.targets == {}, 10)
+    page.get_by_text("none: click the object").wait_for(timeout=10000)
+    # no field keeps showing the removed target's coordinates, greyed or not
+    assert wait_for(lambda: target_fields(page, shown) is None, 10)
+    assert page.get_by_role("button", name="Remove target").count() == 0
+    assert session.undo() and node in session.targets  # back for the tests that follow
+    assert not errors, errors
+
+
+def test_stability_threshold_from_the_panel(browser_app):
+    app, page, client, errors = browser_app
+    session = app.session
+    assert session.stability_threshold is None
+    page.get_by_text("stability margin").wait_for(timeout=10000)
+    page.get_by_role("checkbox", name="Keep stable").check()
+    assert wait_for(lambda: session.stability_threshold == 3000.0 and not session.switching, 20)
+    page.get_by_text("kept above 3000").wait_for(timeout=10000)
+    margin = page.get_by_label("Min. margin (1/s²)")
+    margin.fill("2500")
+    margin.press("Tab")
+    assert wait_for(lambda: session.stability_threshold == 2500.0 and not session.switching, 20)
+    page.get_by_text("kept above 2500").wait_for(timeout=10000)
+    page.get_by_role("checkbox", name="Keep stable").uncheck()
+    assert wait_for(lambda: session.stability_threshold is None and not session.switching, 20)
+    assert session.error_message is None and session.state().stability_margin > 0
     assert not errors, errors
 
 
@@ -541,12 +723,19 @@ def test_centerline_mode_from_the_panel(browser_app):
 
 def test_streaming_buttons_drive_the_simulated_controller(browser_app):
     app, page, client, errors = browser_app
+    page.get_by_role("tab", name="Robot (EGM streaming)").click()
     page.get_by_role("button", name="Start streaming").click()
     assert wait_for(lambda: app.stream.status()["arms"] == {"left": "running", "right": "running"}, 20)
-    page.get_by_text("left running").wait_for(timeout=10000)  # the state shown in the panel
+    page.get_by_text("left running").first.wait_for(timeout=10000)  # the state shown in the panel
+    page.get_by_text("measured joints within").wait_for(timeout=10000)
+    assert panel_overflow(page) <= 0  # the whole streaming status is in the window
+    page.get_by_role("tab", name="Shape").click()
+    page.get_by_text("streaming: left running, right running").wait_for(timeout=10000)  # in the status too
+    page.get_by_role("tab", name="Robot (EGM streaming)").click()
     page.get_by_role("button", name="Stop streaming").click()
     assert wait_for(lambda: not app.stream.status()["active"], 20)
     page.get_by_text("not streaming").wait_for(timeout=10000)
+    page.get_by_role("tab", name="Shape").click()
     page.get_by_role("button", name="Clear targets").click()
     assert wait_for(lambda: app.session.targets == {} and app.session.mode == "nodes", 10)
     assert not errors, errors
@@ -560,3 +749,16 @@ def test_optimizer_choice_from_the_panel(browser_app):
     assert session.error_message is None
     assert wait_for(lambda: session.state().iterations > 0, 20)
     assert not errors, errors
+
+
+def test_frame_page_offers_no_centerline_mode(browser):
+    app = GuiApp(scenes.yumi_frame(), port=0).start()
+    try:
+        page, client, errors = open_page(browser, app)
+        page.get_by_text("drag a point of the object").wait_for(timeout=10000)
+        assert page.get_by_text("centre-line").count() == 0  # neither in the text nor as a mode
+        page.get_by_role("combobox", name="Mode").click()
+        assert page.get_by_role("option").all_inner_texts() == ["Node targets"]
+        assert not errors, errors
+    finally:
+        app.close()

@@ -31,6 +31,9 @@ MODE_LABELS = {"nodes": "Node targets", "centerline": "Centre-line"}
 #: the interactive controller's optimizers (Ipopt runs whole solves, not steps: not offered here)
 METHOD_LABELS = {"gauss_newton": "Levenberg-Marquardt", "lbfgs": "L-BFGS", "bfgs": "BFGS"}
 STREAM_LABELS = {"sim": "Simulated controller", "robot": "Real YuMi"}
+#: the stability threshold offered when the barrier is first turned on (1/s^2): about 40 % of the
+#: default bar's margin at rest, well above buckling
+DEFAULT_STABILITY_THRESHOLD = 3000.0
 
 
 def _require_viser():
@@ -292,47 +295,61 @@ class GuiApp:
     # --- the panel ----------------------------------------------------------------------------
     def _build_panel(self) -> None:
         gui = self.server.gui
-        gui.add_markdown("**pliant** — drag a point of the object to pull it there, or click a point "
-                         "and drag its orange handle. In centre-line mode drag the curve's points.")
+        intro = ("**pliant** — drag a point of the object to pull it there, or click a point and drag its "
+                 "orange handle.")
+        if self.session.has_centerline:
+            intro += " In centre-line mode drag the curve's points."
+        gui.add_markdown(intro)
         self._status = gui.add_markdown(self._status_text(self.session.state()))
-        modes = [MODE_LABELS["nodes"]] + ([MODE_LABELS["centerline"]] if self.session.has_centerline else [])
-        self._mode = gui.add_dropdown("Mode", modes, initial_value=MODE_LABELS[self.session.mode])
-        self._mode.on_update(self._guard(self._on_mode))
-        self._shown_mode = self.session.mode
-        self._method = gui.add_dropdown("Optimizer", list(METHOD_LABELS.values()),
-                                        initial_value=METHOD_LABELS[self.session.method])
-        self._method.on_update(self._guard(self._on_method))
-        self._undo = gui.add_button("Undo")
-        self._undo.on_click(self._guard(lambda e: self.session.undo() or self._say("nothing to undo")))
-        self._redo = gui.add_button("Redo")
-        self._redo.on_click(self._guard(lambda e: self.session.redo() or self._say("nothing to redo")))
-        self._clear = gui.add_button("Clear targets")
-        self._clear.on_click(self._guard(lambda e: self.session.clear()))
-        with gui.add_folder("Selected target"):
-            self._sel_text = gui.add_markdown("none: click the object")
-            self._sel_pos = gui.add_vector3("Target (m)", initial_value=(0.0, 0.0, 0.0), step=0.001,
-                                            disabled=True)
-            self._sel_pos.on_update(self._guard(self._on_selected_moved))
-            self._sel_remove = gui.add_button("Remove target", disabled=True)
-            self._sel_remove.on_click(self._guard(self._on_remove_selected))
-        gui.add_markdown("**Mean target error** (shaded: while you edit)")
-        self._plot = gui.add_image(render_error_trace([], []), format="png")
-        self.plot_updates = 0
-        with gui.add_folder("Robot streaming (EGM)"):
+        # two tabs: editing, and the robot link; on one page they would not fit a 900 px high
+        # window, and the streaming controls at the bottom were cut off
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Shape"):
+            modes = [MODE_LABELS["nodes"]] + ([MODE_LABELS["centerline"]] if self.session.has_centerline else [])
+            self._mode = gui.add_dropdown("Mode", modes, initial_value=MODE_LABELS[self.session.mode])
+            self._mode.on_update(self._guard(self._on_mode))
+            self._shown_mode = self.session.mode
+            self._method = gui.add_dropdown("Optimizer", list(METHOD_LABELS.values()),
+                                            initial_value=METHOD_LABELS[self.session.method])
+            self._method.on_update(self._guard(self._on_method))
+            threshold = self.session.stability_threshold
+            self._stability_on = gui.add_checkbox("Keep stable", initial_value=threshold is not None,
+                                                  hint="keep the stability margin above the value below")
+            self._stability_on.on_update(self._guard(self._on_stability))
+            self._stability_value = gui.add_number("Min. margin (1/s²)", initial_value=threshold or DEFAULT_STABILITY_THRESHOLD,
+                                                   min=1.0, step=100.0, disabled=threshold is None)
+            self._stability_value.on_update(self._guard(self._on_stability))
+            self._edit = gui.add_button_group("Edit", ("Undo", "Redo", "Clear targets"))
+            self._edit.on_click(self._guard(self._on_edit_button))
+            with gui.add_folder("Selected target"):
+                self._sel_text = gui.add_markdown("none: click the object")
+                # one full-width field per coordinate: a shared row cut "-0.233" to "-0.23"; hidden
+                # while nothing is selected, so they never show a target that is gone
+                self._sel_fields = [gui.add_number(f"{c} (m)", 0.0, step=0.001, visible=False) for c in "xyz"]
+                for f in self._sel_fields:
+                    f.on_update(self._guard(self._on_selected_moved))
+                self._sel_remove = gui.add_button("Remove target", visible=False)
+                self._sel_remove.on_click(self._guard(self._on_remove_selected))
+            gui.add_markdown("**Mean target error** (shaded: while you edit)")
+            self._plot = gui.add_image(render_error_trace([], []), format="png")
+            self.plot_updates = 0
+        with tabs.add_tab("Robot (EGM streaming)"):
             self._stream_to = gui.add_dropdown("Stream to", list(STREAM_LABELS.values()),
                                                initial_value=STREAM_LABELS["sim"])
             self._stream_address = gui.add_text("Controller IP", initial_value="192.168.125.1")
-            self._stream_start = gui.add_button("Start streaming")
-            self._stream_start.on_click(self._guard(self._on_stream_start))
-            self._stream_stop = gui.add_button("Stop streaming", disabled=True)
-            self._stream_stop.on_click(self._guard(self._on_stream_stop))
+            # one button, labelled by what it does next
+            self._stream_button = gui.add_button("Start streaming")
+            self._stream_button.on_click(self._guard(self._on_stream_button))
             self._stream_status = gui.add_markdown("not streaming")
 
     def _stability_text(self, st) -> str:
         f = control.softest_frequency(st.stability_margin)
         if self._rest_margin is None and st.stability_margin > 0:
             self._rest_margin = st.stability_margin
-        text = f"stability: softest mode {f:.1f} Hz"
+        text = f"stability margin {st.stability_margin:.0f} 1/s² (softest mode {f:.1f} Hz)"
+        threshold = self.session.stability_threshold
+        if threshold is not None:
+            text += f" · kept above {threshold:.0f}"
         if self._rest_margin and st.stability_margin < 0.1 * self._rest_margin:
             text += " · ⚠ close to buckling"
         if st.snap_throughs:
@@ -345,9 +362,12 @@ class GuiApp:
 
     def _status_text(self, st) -> str:
         err = "no target" if not np.isfinite(st.error) else f"{st.error * 1e3:.2f} mm"
-        busy = "switching optimizer…" if self.session.switching else st.status_text
+        busy = "restarting the optimizer…" if self.session.switching else st.status_text
         lines = [f"error **{err}** · {busy} · {st.iterations} iterations, {st.statics_solves} solves",
                  self._stability_text(st)]
+        link = self.stream.status()
+        if link["active"]:  # the streaming tab may be hidden: say here that the robot is driven
+            lines.append("streaming: " + ", ".join(f"{arm} {state}" for arm, state in link["arms"].items()))
         problem = self.session.error_message or self._message
         if problem:
             lines.append(f"⚠ {problem}")
@@ -418,13 +438,30 @@ class GuiApp:
         method = next(k for k, v in METHOD_LABELS.items() if v == self._method.value)
         self.session.set_method(method)
 
+    def _on_stability(self, event) -> None:
+        if event.client is None:
+            return
+        on = bool(self._stability_on.value)
+        self._stability_value.disabled = not on
+        self.session.set_stability_threshold(float(self._stability_value.value) if on else None)
+
+    def _on_edit_button(self, event) -> None:
+        choice = event.target.value
+        if choice == "Undo":
+            self.session.undo() or self._say("nothing to undo")
+        elif choice == "Redo":
+            self.session.redo() or self._say("nothing to redo")
+        else:
+            self.session.clear()
+
     def _select(self, node: int | None) -> None:
         self._selected = node
         targets = self.session.targets
         if node is None or node not in targets:
             self._selected = None
+            self._shown_target = None
             self._sel_text.content = "none: click the object"
-            self._sel_pos.disabled = self._sel_remove.disabled = True
+            self._show_selection_fields(False)
         else:
             self._sel_text.content = f"node **{node}**"
             # push only when the target itself moved (a drag, undo): comparing with the field's
@@ -432,14 +469,20 @@ class GuiApp:
             shown = self._shown_target
             if shown is None or shown[0] != node or not np.allclose(shown[1], targets[node], rtol=0.0, atol=5e-4):
                 self._shown_target = (node, targets[node].copy())
-                self._sel_pos.value = tuple(float(v) for v in targets[node])
-            self._sel_pos.disabled = self._sel_remove.disabled = False
+                for f, v in zip(self._sel_fields, targets[node]):
+                    f.value = float(v)
+            self._show_selection_fields(True)
+
+    def _show_selection_fields(self, visible: bool) -> None:
+        for handle in (*self._sel_fields, self._sel_remove):
+            if handle.visible != visible:
+                handle.visible = visible
 
     def _on_selected_moved(self, event) -> None:
         node = self._selected
         if event.client is None or node is None:
             return
-        p = np.asarray(self._sel_pos.value, dtype=np.float64)
+        p = np.array([f.value for f in self._sel_fields], dtype=np.float64)
         current = self.session.targets.get(node)
         if current is None or np.allclose(p, current, rtol=0.0, atol=1e-9):
             return  # the echo of our own display update, not an edit
@@ -457,14 +500,18 @@ class GuiApp:
             self.session.remove_target(self._selected)
             self._select(None)
 
-    def _on_stream_start(self, event) -> None:
-        kind = next(k for k, v in STREAM_LABELS.items() if v == self._stream_to.value)
-        self.stream.start(kind, self._stream_address.value.strip())
-        self._stream_start.disabled, self._stream_stop.disabled = True, False
+    def _on_stream_button(self, event) -> None:
+        if self.stream.active:
+            self.stream.stop()
+        else:
+            kind = next(k for k, v in STREAM_LABELS.items() if v == self._stream_to.value)
+            self.stream.start(kind, self._stream_address.value.strip())
+        self._label_stream_button()
 
-    def _on_stream_stop(self, event) -> None:
-        self.stream.stop()
-        self._stream_start.disabled, self._stream_stop.disabled = False, True
+    def _label_stream_button(self) -> None:
+        label = "Stop streaming" if self.stream.active else "Start streaming"
+        if self._stream_button.label != label:
+            self._stream_button.label = label
 
     # --- drawing (the refresh thread) ---------------------------------------------------------
     def refresh(self) -> None:
@@ -561,7 +608,6 @@ class GuiApp:
         s = self.stream.status()
         if not s["active"]:
             text = "not streaming" + (f"  \n⚠ {s['error']}" if s["error"] else "")
-            self._stream_start.disabled, self._stream_stop.disabled = False, True
         else:
             arms = ", ".join(f"{arm} **{state}**" for arm, state in s["arms"].items())
             text = f"{STREAM_LABELS[s['kind']]}: {arms}  \npackets in {s['packets_in']}, out {s['packets_out']}"
@@ -573,3 +619,4 @@ class GuiApp:
             if s["error"]:
                 text += f"  \n⚠ {s['error']}"
         self._stream_status.content = text
+        self._label_stream_button()

@@ -24,6 +24,24 @@ MODES = ("nodes", "centerline")
 INTERACTIVE_METHODS = ("gauss_newton", "lbfgs", "bfgs")
 
 
+def _check_method(method: str) -> None:
+    if method not in INTERACTIVE_METHODS:
+        raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(INTERACTIVE_METHODS)}")
+
+
+def _checked_threshold(threshold) -> float | None:
+    """None (no stability barrier) or a positive finite margin in 1/s^2."""
+    if threshold is None:
+        return None
+    try:
+        value = float(threshold)
+    except (TypeError, ValueError):
+        raise ValueError(f"the stability threshold must be a number (1/s^2) or None, got {threshold!r}") from None
+    if not (value > 0 and np.isfinite(value)):
+        raise ValueError(f"the stability threshold must be a positive finite margin (1/s^2) or None (off), got {value}")
+    return value
+
+
 @dataclass
 class Edit:
     """One undoable state: what the user asked for, and the state (theta, x) the robot and the
@@ -71,14 +89,16 @@ class Trace:
 class ShapingSession:
     """Targets for one scene and the controller that chases them.
 
-    ``method`` is one of :data:`pliant.control.METHODS`. ``num_control_points`` control points
-    describe the centre-line curve (bars only); they start on the bar's current centre-line.
+    ``method`` is one of :data:`INTERACTIVE_METHODS`. ``stability_threshold`` (1/s^2, default
+    None: off) keeps the object's stability margin above it (see :class:`pliant.control.Controller`).
+    ``num_control_points`` control points describe the centre-line curve (bars only); they start
+    on the bar's current centre-line.
     """
 
     def __init__(self, scene, method: str = "gauss_newton", num_control_points: int = 7,
-                 undo_limit: int = 100) -> None:
-        if method not in INTERACTIVE_METHODS:
-            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(INTERACTIVE_METHODS)}")
+                 undo_limit: int = 100, stability_threshold: float | None = None) -> None:
+        _check_method(method)
+        self._stability_threshold = _checked_threshold(stability_threshold)
         self.scene = scene
         self.surface = Surface(scene.mesh)
         self.gripped = np.unique(np.asarray(scene.core.grip_nodes, dtype=np.int64))
@@ -98,13 +118,14 @@ class ShapingSession:
         self._dead: str | None = None
         self.trace = Trace()
         self._t0 = time.monotonic()
-        self._ctl = self._make_controller(method)
+        self._ctl = self._make_controller(method, self._stability_threshold)
         self._ctl.start()
         self._last_state = self._ctl.state
 
     # --- controller ---------------------------------------------------------------------------
-    def _make_controller(self, method: str) -> control.Controller:
-        return control.Controller(self.scene, method=method, centerline=self.has_centerline)
+    def _make_controller(self, method: str, stability_threshold: float | None) -> control.Controller:
+        return control.Controller(self.scene, method=method, centerline=self.has_centerline,
+                                  stability_threshold=stability_threshold)
 
     def _push_to(self, ctl: control.Controller) -> None:
         """Give a controller everything the user asked for (called with the lock held)."""
@@ -131,30 +152,50 @@ class ShapingSession:
         t = self._switching
         return t is not None and t.is_alive()
 
+    @property
+    def stability_threshold(self) -> float | None:
+        """The stability margin (1/s^2) the controller keeps the object above, or None (off)."""
+        return self._stability_threshold
+
     def set_method(self, method: str) -> None:
         """Switch the optimizer (one of INTERACTIVE_METHODS). A helper thread stops the old
         controller (a running step is interrupted) and starts the new one from the joint angles
         reached, with the same targets; switches queue up in the order asked."""
-        if method not in INTERACTIVE_METHODS:
-            raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(INTERACTIVE_METHODS)}")
+        _check_method(method)
         with self._lock:
-            if method == self._method:
-                return
-            self._method = method
-            previous = self._switching
-            self._switching = threading.Thread(target=self._switch, args=(method, previous), daemon=True,
-                                               name="pliant-gui-switch")
-            self._switching.start()
+            if method != self._method:
+                self._method = method
+                self._reconfigure(f"switching to {method}")
 
-    def _switch(self, method: str, previous: threading.Thread | None) -> None:
+    def set_stability_threshold(self, threshold: float | None) -> None:
+        """Keep the stability margin above ``threshold`` (1/s^2), or None: no such barrier. The
+        controller is rebuilt as for an optimizer switch, from the state reached and with the same
+        targets."""
+        threshold = _checked_threshold(threshold)
+        with self._lock:
+            if threshold != self._stability_threshold:
+                self._stability_threshold = threshold
+                self._reconfigure("setting the stability threshold" if threshold is not None
+                                  else "turning the stability barrier off")
+
+    def _reconfigure(self, what: str) -> None:
+        """Replace the controller by one of the current settings, in a helper thread (called with
+        the lock held); reconfigurations queue up in the order asked."""
+        previous = self._switching
+        self._switching = threading.Thread(target=self._switch, args=(self._method, self._stability_threshold,
+                                                                      what, previous),
+                                           daemon=True, name="pliant-gui-switch")
+        self._switching.start()
+
+    def _switch(self, method: str, threshold: float | None, what: str, previous: threading.Thread | None) -> None:
         if previous is not None:
             previous.join()
         try:
             # made before stopping the old one, so a bad choice changes nothing: a controller reads
             # no scene state until start(), which comes once the old one has stopped
-            new = self._make_controller(method)
+            new = self._make_controller(method, threshold)
         except Exception as err:
-            self._error = f"switching to {method} failed: {err}"
+            self._error = f"{what} failed: {err}"
             return
         old = self._ctl
         try:
