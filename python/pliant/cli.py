@@ -257,7 +257,11 @@ def cmd_gui(args) -> int:
         print(f"pliant gui: open {app.url} in a browser" + ("" if args.duration else "; Ctrl-C stops"), flush=True)
         app.serve(duration=args.duration)
     except KeyboardInterrupt:
-        pass  # serve() has closed the app: the arms hold, the server stops
+        pass
+    finally:
+        # serve() closes the app, but a Ctrl-C can come before serve() is entered: then nothing
+        # else would stop the server and the controller, and the process would not end
+        app.close()
     print("pliant gui: stopped", flush=True)
     return EXIT_OK
 

@@ -69,6 +69,7 @@ class GuiApp:
         self._robot = robots.Robot(scene.robot.model, source=scene.robot.source)
         self._period = 1.0 / float(rate)
         self._stop = threading.Event()
+        self._closed = False
         self._thread: threading.Thread | None = None
         self._plot_thread: threading.Thread | None = None
         self._message = ""
@@ -125,8 +126,11 @@ class GuiApp:
             self.close()
 
     def close(self) -> None:
-        """Stop streaming (the arms hold), the controller and the server."""
+        """Stop streaming (the arms hold), the controller and the server; again, it does nothing."""
         atexit.unregister(self.close)
+        if self._closed:
+            return
+        self._closed = True
         self._stop.set()
         for t in (self._thread, self._plot_thread):
             # a Ctrl-C inside start() can come between making a thread and starting it
