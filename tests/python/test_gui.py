@@ -385,8 +385,11 @@ def test_cli_gui_runs_for_a_duration():
 
 
 def test_cli_gui_stops_on_ctrl_c():
+    # a Ctrl-C in a terminal: the child gets SIGINT's default handling even where the suite runs
+    # with it ignored (a background job of a shell without job control ignores SIGINT, and its
+    # children inherit that, so Python would never raise KeyboardInterrupt)
     p = subprocess.Popen(PLIANT + ["gui", "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                         text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = ""
         t0 = time.monotonic()
