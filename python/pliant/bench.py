@@ -321,7 +321,10 @@ def main(args) -> int:
                 print("  " + line)
         print()
         if args.csv:
-            write_csv(args.csv, rows, columns)
+            from .outputs import writing
+
+            with writing("--csv", args.csv):
+                write_csv(args.csv, rows, columns)
     if args.csv:
         print(f"wrote {args.csv}")
     if args.suite == "all":

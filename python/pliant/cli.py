@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from .outputs import writing
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -53,9 +55,19 @@ def _positive_finite(value: float, option: str) -> float:
     return value
 
 
+def _bar_with_cells_across(n: int):
+    """make_bar(n), a size it refuses named as the option's."""
+    from .mesh import make_bar
+
+    try:
+        return make_bar(n)
+    except ValueError as e:
+        raise UsageError(f"--cells-across {n}: {e}") from None
+
+
 def _statics_bar(mesh_path: str | None, cells_across: int | None):
     """The anchored bar of ``pliant demo --statics``: the shipped mesh, a file or a refinement."""
-    from .mesh import default_bar, load_mesh, make_bar
+    from .mesh import default_bar, load_mesh
     from .scenes import anchored_bar
 
     if mesh_path is not None and cells_across is not None:
@@ -65,7 +77,7 @@ def _statics_bar(mesh_path: str | None, cells_across: int | None):
     elif cells_across is not None:
         if cells_across < 1:
             raise UsageError("--cells-across must be >= 1")
-        mesh = make_bar(cells_across)
+        mesh = _bar_with_cells_across(cells_across)
     else:
         mesh = default_bar()
     return anchored_bar(mesh)
@@ -87,9 +99,9 @@ def cmd_demo(args) -> int:
     import numpy as np
 
     from . import control, scenes
-    from .mesh import load_mesh, make_bar
+    from .mesh import load_mesh
 
-    mesh = load_mesh(args.mesh) if args.mesh else (make_bar(args.cells_across) if args.cells_across else None)
+    mesh = load_mesh(args.mesh) if args.mesh else (_bar_with_cells_across(args.cells_across) if args.cells_across else None)
     t_setup = time.perf_counter()
     scene = scenes.yumi_bar(mesh=mesh)
     setup = time.perf_counter() - t_setup
@@ -117,10 +129,12 @@ def cmd_demo(args) -> int:
         print(f"    {arm:5s} " + "  ".join(f"j{n}={v:7.2f}" for n, v in zip(names, deg[sl])))
     plot = args.plot
     if plot:
-        _convergence_plot(r, plot)
+        with writing("--plot", plot):
+            _convergence_plot(r, plot)
         print(f"  plot              {plot}")
     if args.export:
-        scene.export(args.export, objective)
+        with writing("--export", args.export):
+            scene.export(args.export, objective)
         print(f"  exported          {args.export}")
     return EXIT_OK if r.status.name == "CONVERGED" else EXIT_FAILED
 
@@ -153,7 +167,8 @@ def _scene_demo(args) -> int:
     print(f"  mean error        {r.history[0].error * 1e3:.2f} mm -> {r.mean_error_mm:.3f} mm")
     print(f"  check             {scene.validate()}")
     if args.export:
-        scene.export(args.export, objective)
+        with writing("--export", args.export):
+            scene.export(args.export, objective)
         print(f"  exported          {args.export}")
     return EXIT_OK if r.status.name == "CONVERGED" else EXIT_FAILED
 
@@ -199,7 +214,8 @@ def _statics_demo(args) -> int:
     if s.message:
         print(f"  message           {s.message}")
     if args.export:
-        body.export(args.export)
+        with writing("--export", args.export):
+            body.export(args.export)
         print(f"  exported          {args.export}")
     return EXIT_OK if s.converged else EXIT_FAILED
 
@@ -256,6 +272,10 @@ def cmd_gui(args) -> int:
     if args.urdf is None and (args.grasp_links or args.spheres or args.theta0):
         raise UsageError("--grasp-links, --spheres and --theta0 go with --urdf")
     if args.scene not in ("bar", "frame"):
+        if not args.scene.lower().endswith((".yaml", ".yml")):
+            raise UsageError(f"--scene must be bar, frame or a scene file (.yaml), got {args.scene!r}")
+        if not Path(args.scene).is_file():
+            raise UsageError(f"--scene {args.scene}: no such scene file")
         if args.urdf is not None or args.mesh:
             raise UsageError("a scene file names its robot and mesh: --urdf and --mesh go with --scene bar")
         scene = scenes.load_scene(args.scene)
@@ -337,6 +357,9 @@ def cmd_stream(args) -> int:
 
 def cmd_mesh(args) -> int:
     from . import meshgen
+
+    if args.out:
+        check_output_folder(args.out, "--out")
 
     return meshgen.main(args)
 

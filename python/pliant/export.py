@@ -106,7 +106,15 @@ def export_state(path: str | PathLike, body, **extra) -> None:
 
 def load_state(path: str | PathLike) -> dict:
     """Read an exported ``.npz`` back into a dict of numpy arrays (scalars as 0-d arrays)."""
+    import zipfile
+
     try:
+        # an .npz is a zip; numpy takes anything else for a pickle and says so, which misleads
+        if Path(path).is_file() and not zipfile.is_zipfile(path):
+            with open(path, "rb") as f:
+                is_npy = f.read(6) == b"\x93NUMPY"
+            raise ValueError("holds a single array, not an exported state" if is_npy else
+                             "not an .npz archive (a zip of arrays written by pliant's export)")
         data = np.load(path, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):
             raise ValueError("holds a single array, not an exported state")

@@ -34,10 +34,14 @@ def one_line_error(r, code, *words):
 # ---- the CLI --------------------------------------------------------------------------------------
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full to play a full disk")
-def test_a_full_disk_is_one_line_exit_2(tmp_path):
-    full = tmp_path / "state.npz"
-    full.symlink_to("/dev/full")
-    one_line_error(run("demo", "--statics", "--export", str(full)), 2, "No space left")
+def test_a_full_disk_is_one_line_exit_2_naming_the_option_and_file(tmp_path):
+    for name in ("state.npz", "state.vtu", "plot.png", "bench.csv"):
+        (tmp_path / name).symlink_to("/dev/full")
+    for args, option, name in ((["demo", "--statics", "--export"], "--export", "state.npz"),
+                               (["demo", "--statics", "--export"], "--export", "state.vtu"),
+                               (["demo", "--plot"], "--plot", "plot.png"),
+                               (["bench", "kinematics", "--quick", "--repeats", "1", "--csv"], "--csv", "bench.csv")):
+        one_line_error(run(*args, str(tmp_path / name)), 2, f"{option} {tmp_path / name}: No space left")
 
 
 def test_output_paths_are_checked_before_any_work(tmp_path):
@@ -47,6 +51,7 @@ def test_output_paths_are_checked_before_any_work(tmp_path):
     taken.write_text("not a folder")
     t0 = time.perf_counter()
     one_line_error(run("pose", str(seq), "--out", str(taken)), 2, "exists and is not a folder")
+    one_line_error(run("mesh", "--out", str(taken)), 2, f"--out {taken}: exists and is not a folder")
     one_line_error(run("demo", "--plot", str(tmp_path / "no" / "such" / "dir.png")), 2, "does not exist")
     one_line_error(run("demo", "--export", str(tmp_path)), 2, ".npz or .vtu")
     one_line_error(run("bench", "--csv", str(tmp_path / "missing" / "b.csv")), 2, "does not exist")
@@ -59,7 +64,7 @@ def test_nonsense_numbers_are_refused(tmp_path):
     seq.write_text(SEQ)
     one_line_error(run("pose", str(seq), "--time-scale", "inf"), 2, "--time-scale")
     one_line_error(run("pose", str(seq), "--time-scale", "nan"), 2, "--time-scale")
-    one_line_error(run("demo", "--cells-across", "400"), 2, "exceeds the limit")
+    one_line_error(run("demo", "--cells-across", "400"), 2, "--cells-across 400: ", "exceeds the limit")
     one_line_error(run("bench", "kinematics", "--repeats", "0"), 2, "--repeats")
     r = run("bench", "stream", "--duration", "-1")
     one_line_error(r, 2, "--duration")
@@ -148,8 +153,9 @@ def test_huge_generated_meshes_are_refused_before_allocating():
 def test_load_state_names_the_file(tmp_path):
     bad = tmp_path / "notes.txt"
     bad.write_text("hello")
-    with pytest.raises(ValueError, match="notes.txt"):
+    with pytest.raises(ValueError, match="notes.txt is not a pliant state .*not an .npz archive") as e:
         pliant.load_state(bad)
+    assert "pickle" not in str(e.value)  # numpy's guess, which pointed at unsafe loading
     one = tmp_path / "one.npy"
     np.save(one, np.zeros(3))
     with pytest.raises(ValueError, match="one.npy"):
@@ -275,8 +281,9 @@ def test_a_scene_driven_by_a_controller_refuses_other_users():
         for call in (lambda: scene.core.solve(scene.core.theta0), lambda: scene.core.sensitivity(),
                      lambda: scene.core.set_state(scene.core.theta0, scene.positions),
                      lambda: scene.core.stability_margin()):
-            with pytest.raises(RuntimeError, match="drives this scene from its thread"):
+            with pytest.raises(RuntimeError, match="drives this scene from its thread") as e:
                 call()
+            assert "twin" not in str(e.value)  # the advice is something Python users can do
     # stopped: the scene is free again, for a new controller or for direct use
     assert scene.core.solve(scene.core.theta).converged
     with second:

@@ -83,5 +83,7 @@ def test_bench_quick_runs_and_writes_csv(tmp_path):
 def test_mesh_regenerates_identical_files(tmp_path):
     r = run("mesh", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    for p in tmp_path.iterdir():
-        assert p.read_bytes() == (pliant.data.meshes_dir() / p.name).read_bytes()
+    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert len(written) >= 6  # the bars, the frame and the example objects
+    for p in written:
+        assert p.read_bytes() == (pliant.data.meshes_dir() / p.relative_to(tmp_path)).read_bytes()

@@ -412,7 +412,8 @@ def test_cli_gui_stops_on_ctrl_c():
     (["--method", "newton"], "unknown --method"),
     (["--method", "ipopt"], "Ipopt runs whole solves"),
     (["--duration", "-1"], "--duration must be a positive finite number"),
-    (["--scene", "torus"], "invalid choice"),
+    (["--scene", "torus"], "--scene must be bar, frame or a scene file (.yaml), got 'torus'"),
+    (["--scene", "missing.yaml"], "missing.yaml: no such scene file"),
 ])
 def test_cli_gui_bad_arguments(args, message):
     r = subprocess.run(PLIANT + ["gui"] + args, capture_output=True, text=True, timeout=60)

@@ -22,7 +22,8 @@ def write(tmp_path, text):
 
 def test_shipped_sequences_parse():
     names = sorted(p.name for p in SEQUENCES.glob("*.yaml"))
-    assert names == ["fig4_frame.yaml", "fig5_s_curve.yaml", "fig7_session.yaml"]
+    assert names == ["fig4_frame.yaml", "fig5_s_curve.yaml", "fig7_session.yaml", "plate.yaml", "ring.yaml",
+                     "u_part.yaml"]
     for p in SEQUENCES.glob("*.yaml"):
         seq = sequence.load_sequence(p)
         assert seq.steps and seq.duration >= seq.steps[-1].at

@@ -274,7 +274,7 @@ void ShapeScene::claim(const void* owner, const char* who) {
   }
   if (expected == owner) return;
   throw std::runtime_error(std::string("ShapeScene: already driven by a running ") + owner_name_ +
-                           "; stop it before starting another (or give the new one scene.twin())");
+                           "; stop it before starting another (or give the new one a scene of its own)");
 }
 
 void ShapeScene::release(const void* owner) noexcept {
@@ -285,7 +285,8 @@ void ShapeScene::release(const void* owner) noexcept {
 void ShapeScene::check_not_claimed(const char* call) const {
   if (claimed())
     throw std::runtime_error(std::string("ShapeScene.") + call + ": a running " + owner_name_ +
-                             " drives this scene from its thread; stop it first, or work on scene.twin()");
+                             " drives this scene from its thread; stop it first, or work on a scene of your own (build another, "
+                             "e.g. pliant.scenes.yumi_bar())");
 }
 
 std::unique_ptr<ShapeScene> ShapeScene::twin() const {
