@@ -169,25 +169,3 @@ def test_the_u_part_sequence_reaches_its_targets(tmp_path):
     result = pliant.sequence.run_sequence(seq, tmp_path / "out", time_scale=0.25)
     assert result.final_status == "converged" and result.final_error < 5e-4, (result.final_status, result.final_error)
     assert result.peak_speed_ratio() <= 1.0 + 1e-9
-
-
-def test_a_twist_past_the_plates_stability_limit_settles_as_best_reachable():
-    # twisting the thin plate by its long edges (+-5 mm) drives it to its stability limit, where
-    # no equilibrium is found further along the path: the controller used to stay "working"
-    # (retrying the failed continuation every 4 ms cycle, never catching up); it now holds the
-    # path where the plate was last solved and says what holds it
-    scene = pliant.scenes.load_scene(pliant.data.meshes_dir() / "objects" / "plate.yaml")
-    a, b, m = (scene.nearest_node(p) for p in ([0.49, 0, 0.35], [0.41, 0, 0.35], [0.45, 0, 0.35]))
-    with pliant.control.Controller(scene) as ctl:
-        ctl.set_target(m, scene.positions[m] + [0.0, 0.0, 0.02])
-        assert ctl.wait_settled(30.0) and ctl.state.status_text == "converged"
-        x = ctl.state.x
-        ctl.set_targets([a, b], [x[a] + [0.0, 0.0, 0.005], x[b] + [0.0, 0.0, -0.005]])
-        assert ctl.wait_settled(60.0), ctl.state.status_text
-        st = ctl.state
-        assert st.status_text == "best reachable (stability)" and st.path_failures >= 1, st.status_text
-        # consistent: the published joints and shape are an equilibrium, the path at rest there
-        assert not st.moving and np.abs(st.goal - st.theta).max() < 1e-6
-        # and the next edit is followed again
-        ctl.set_targets([m], [x[m] + [0.0, 0.0, 0.01]])
-        assert ctl.wait_settled(30.0) and ctl.state.status_text == "converged"

@@ -244,7 +244,7 @@ bool InteractiveController::has_targets() const {
   return node_targets_->num_residuals() > 0 || (centerline_ && centerline_->has_curve());
 }
 
-void InteractiveController::classify(ControllerState& s, const VecX& theta, bool path_blocked) const {
+void InteractiveController::classify(ControllerState& s, const VecX& theta) const {
   if (s.error <= options_.target_tolerance) {
     s.status = ControlStatus::CONVERGED;
     s.active_constraint = ActiveConstraint::NONE;
@@ -253,7 +253,7 @@ void InteractiveController::classify(ControllerState& s, const VecX& theta, bool
   }
   s.status = ControlStatus::BEST_REACHABLE;
   std::vector<std::string> limits, collisions;
-  bool unstable = path_blocked;  // no equilibrium found further along the path
+  bool unstable = false;
   const RobotModel& robot = scene_->robot();
   const auto names = robot.coordinate_names();
   for (const auto& term : extra_terms_) {
@@ -538,7 +538,6 @@ void InteractiveController::run() {
     };
     VecX hold;  // while planning a restore: where the path rests before turning back
     StallWatch stall;
-    bool path_blocked = false;  // the path could not follow the optimizer's point: held back
 
     auto bound_to_path = [&] { problem.set_bounds(path.position() - lead, path.position() + lead); };
     auto at_box = [&](const VecX& th) {  // pressed against the lead box (not against a joint limit)
@@ -561,13 +560,7 @@ void InteractiveController::run() {
       if (cycles <= 0) return;
       const PathRunner::Cycles st = runner.advance(cycles, remember);
       if (st.solves == 0) return;
-      if (!st.reached) {
-        // no equilibrium found along the path (the object would snap or buckle there): hold the
-        // path where the object was last solved, and the optimizer stops at that state
-        ++path_failures;
-        path_blocked = true;
-        runner.head_for(path_scene_->theta());
-      }
+      if (!st.reached) ++path_failures;
       if (st.max_correction > options_.snap_tolerance) note_snap(st.max_correction);
       margin_due = true;
       checked = false;
@@ -616,7 +609,6 @@ void InteractiveController::run() {
         if (!started) throw std::runtime_error("statics failed at the controller's configuration");
         opt->reset_memory();
         stall.clear();
-        path_blocked = false;
         done = false;
         checked = false;
       }
@@ -656,11 +648,6 @@ void InteractiveController::run() {
         }
       }
       advance_path();
-      if (path_blocked && !parked && !done) {
-        sync_to_path();  // from the last state the object reached; it goes no further on these targets
-        done = true;
-        checked = false;
-      }
       const bool arrived = parked ? !planning.valid() && runner.arrived() : path.arrived(opt->theta());
       if (arrived && !checked && (done || parked)) {
         checked = true;
@@ -717,7 +704,7 @@ void InteractiveController::run() {
         s.status = ControlStatus::IDLE;
         s.status_text = to_string(s.status);
       } else {
-        classify(s, s.theta, path_blocked);
+        classify(s, s.theta);
       }
       {
         std::lock_guard<std::mutex> lock(state_mutex_);

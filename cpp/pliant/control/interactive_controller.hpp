@@ -208,7 +208,7 @@ class InteractiveController {
   void run();
   bool apply_pending(std::optional<Restore>& restore);  // thread side: staged targets into the objective
   bool has_targets() const;
-  void classify(ControllerState& s, const VecX& theta, bool path_blocked) const;
+  void classify(ControllerState& s, const VecX& theta) const;
   std::shared_ptr<ShapeScene> scene_;
   std::unique_ptr<ShapeScene> path_scene_;
   ControllerOptions options_;

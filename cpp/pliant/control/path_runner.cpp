@@ -36,20 +36,14 @@ void PathRunner::step_cycle(Cycles& out) {
   path_.advance(route_[at_], 1);
   ++cycles_;
   const double moved = (path_.position() - scene_.theta()).cwiseAbs().maxCoeff();
-  // after a follow failed, the object is not solved again until the path rests somewhere else:
-  // a failed continuation costs tens of solves, and retrying it every cycle would never catch up
-  const bool due = moved >= piece_ || (moved > 0.0 && path_.at_rest());
-  if (due && (!blocked_ || (path_.at_rest() && path_.position() != blocked_at_))) {
+  if (moved >= piece_ || (moved > 0.0 && path_.at_rest())) {
     const PathStepSummary st = scene_.follow(path_.position(), piece_);
     ++out.solves;
     out.reached = out.reached && st.reached;
-    blocked_ = !st.reached;
-    if (blocked_) blocked_at_ = path_.position();
     out.max_correction = std::max(out.max_correction, st.max_correction);
     sample_cycle_ = cycles_;
     sample_velocity_ = path_.velocity();
   } else if (moved == 0.0 && path_.at_rest()) {
-    blocked_ = false;         // back where the object was solved: consistent again
     sample_cycle_ = cycles_;  // resting where the object was solved: a sample of now
     sample_velocity_.setZero(path_.position().size());
   }

@@ -18,8 +18,7 @@ namespace pliant {
 /// starts with a stop, once at rest on its first point. The object follows by continuation
 /// (ShapeScene::follow) whenever the path has moved a piece (largest joint) since the last
 /// solve, and when it comes to rest. The scene's state is therefore a sample of the path: the
-/// joints the path had at sample_time(), with the object's equilibrium there. After a follow
-/// fails (no equilibrium found along the way), none is tried again until the path rests.
+/// joints the path had at sample_time(), with the object's equilibrium there.
 class PathRunner {
  public:
   /// @param[in] scene solved, at the path's position; driven by this runner from now on.
@@ -41,12 +40,11 @@ class PathRunner {
     bool reached = true;          ///< every follow reached its joints
     double max_correction = 0.0;  ///< largest first-order correction of those (m), see PathStepSummary
   };
-  /// Advance by `cycles` path cycles, or fewer: it stops after a follow that failed, so the
-  /// caller can send the path elsewhere before it goes on. on_cycle(path) runs after each.
+  /// Advance by `cycles` path cycles; on_cycle(path) runs after each.
   template <class OnCycle>
   Cycles advance(long cycles, OnCycle&& on_cycle) {
     Cycles out;
-    for (long c = 0; c < cycles && out.reached; ++c) {
+    for (long c = 0; c < cycles; ++c) {
       step_cycle(out);
       on_cycle(path_);
     }
@@ -73,8 +71,6 @@ class PathRunner {
   std::vector<VecX> route_;
   size_t at_ = 0;
   bool stop_first_ = false;
-  bool blocked_ = false;  // the last follow failed: no new one before the path rests elsewhere
-  VecX blocked_at_;       // where the path was when it failed
   long cycles_ = 0, sample_cycle_ = 0;
   VecX sample_velocity_;
 };
