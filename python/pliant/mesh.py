@@ -25,6 +25,7 @@ __all__ = [
     "make_box",
     "make_square_frame",
     "make_bar",
+    "place_mesh",
     "load_mesh",
     "save_mesh",
     "load_surface_mesh",
@@ -73,6 +74,15 @@ def make_bar(cells_across: int = 3, length: float = BAR_LENGTH, width: float = B
     # 27 cells along for 3 across on the 320 mm bar (cells 11.9 mm long), scaled alike
     along = max(1, int(round(9 * cells_across * (length / BAR_LENGTH) * (BAR_WIDTH / width))))
     return make_box(size=[length, width, width], cells=[along, cells_across, cells_across])
+
+
+def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
+    """The mesh with rest positions R X + t (a proper rotation keeps elements positively oriented)."""
+    R = np.asarray(rotation, dtype=np.float64)
+    if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise ValueError("rotation must be a proper 3 x 3 rotation matrix")
+    X = mesh.rest_positions @ R.T + np.asarray(translation, dtype=np.float64)
+    return TetMesh(np.ascontiguousarray(X), mesh.tets)
 
 
 def _kuhn_solid(points: np.ndarray, corners: np.ndarray) -> TetMesh:

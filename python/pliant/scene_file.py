@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from . import yaml_input
-from .mesh import TetMesh, load_mesh
+from .mesh import TetMesh, load_mesh, place_mesh
 from .statics import STANDARD_GRAVITY, Material
 
 
@@ -179,10 +179,6 @@ def _grip_specs(path, top, robot) -> list:
     return specs
 
 
-def _place(mesh: TetMesh, R: np.ndarray, t: np.ndarray) -> TetMesh:
-    return TetMesh(np.ascontiguousarray(mesh.rest_positions @ R.T + t), mesh.tets)
-
-
 def _placed_mesh(path, items, robot, theta0, specs):
     if "mesh" not in items:
         _err(path, None, "object: missing key 'mesh' (the object's tetrahedral mesh file)")
@@ -208,14 +204,14 @@ def _placed_mesh(path, items, robot, theta0, specs):
         up /= np.linalg.norm(up)
         R = np.column_stack([axis, np.cross(up, axis), up])
         centre = (local.bbox_min + local.bbox_max) / 2
-        return _place(local, R, (a + b) / 2 - R @ centre), axis
+        return place_mesh(local, R, (a + b) / 2 - R @ centre), axis
     if not isinstance(v, dict):
         _err(path, placement, f"placement must be between_grippers or {{position, rotation_deg}}, got {v!r}")
     p = _mapping(path, placement, "the placement")
     _check_keys(path, p, PLACEMENT_KEYS, "the placement")
     position = _point(path, p["position"][1], "placement: position") if "position" in p else np.zeros(3)
     rotation = _rotation_xyz(_point(path, p["rotation_deg"][1], "placement: rotation_deg")) if "rotation_deg" in p else np.eye(3)
-    return _place(local, rotation, position), None
+    return place_mesh(local, rotation, position), None
 
 
 def _grip_nodes(path, specs, robot, theta0, mesh) -> list:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import control, export, robots
-from .mesh import TetMesh, default_bar, load_mesh, make_square_frame
+from .mesh import TetMesh, default_bar, load_mesh, make_square_frame, place_mesh
 from .statics import (ElasticBody, Material, StaticsOptions, STANDARD_GRAVITY, object_weight,
                       weight_floor_stiffness)
 
@@ -55,15 +55,6 @@ def grip_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY, 
     the weight floor holds the grips of a very soft object (E of a few Pa) just as tightly."""
     return max(30.0 * material.youngs_modulus * mesh.mean_edge_length,
                weight_floor_stiffness(mesh, material, gravity, gripped_nodes))
-
-
-def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
-    """The mesh with rest positions R X + t (a proper rotation keeps elements positively oriented)."""
-    R = np.asarray(rotation, dtype=np.float64)
-    if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-        raise ValueError("rotation must be a proper 3 x 3 rotation matrix")
-    X = mesh.rest_positions @ R.T + np.asarray(translation, dtype=np.float64)
-    return TetMesh(np.ascontiguousarray(X), mesh.tets)
 
 
 @dataclass
