@@ -244,7 +244,7 @@ bool InteractiveController::has_targets() const {
   return node_targets_->num_residuals() > 0 || (centerline_ && centerline_->has_curve());
 }
 
-void InteractiveController::classify(ControllerState& s, const VecX& theta) const {
+void InteractiveController::classify(ControllerState& s, const VecX& theta, bool path_blocked) const {
   if (s.error <= options_.target_tolerance) {
     s.status = ControlStatus::CONVERGED;
     s.active_constraint = ActiveConstraint::NONE;
@@ -253,7 +253,7 @@ void InteractiveController::classify(ControllerState& s, const VecX& theta) cons
   }
   s.status = ControlStatus::BEST_REACHABLE;
   std::vector<std::string> limits, collisions;
-  bool unstable = false;
+  bool unstable = path_blocked;  // no equilibrium found further along the path
   const RobotModel& robot = scene_->robot();
   const auto names = robot.coordinate_names();
   for (const auto& term : extra_terms_) {
@@ -513,6 +513,7 @@ void InteractiveController::run() {
     start_path.reset(scene_->theta());
     PathRunner runner(start_path, *path_scene_, options_.continuation_step, kRouteSpacing);
     const JointPath& path = runner.path();
+    if (path_fault_) path_scene_->set_interrupt([this, &path] { return path_fault_(path.position()); });
     const double dt = options_.path_cycle;
     const VecX lead = options_.path_limits.max_velocity * options_.lead_time;
     double next_margin = 0.0, margin = 0.0;
@@ -538,6 +539,11 @@ void InteractiveController::run() {
     };
     VecX hold;  // while planning a restore: where the path rests before turning back
     StallWatch stall;
+    // follows that found no equilibrium along the path since the targets last changed; at the
+    // second the optimizer stops where the object was last solved (the first may come from the
+    // optimizer's own iterates being on another branch: it goes on from the path's state)
+    int failed_follows = 0;
+    bool path_failed = false, path_blocked = false;
 
     auto bound_to_path = [&] { problem.set_bounds(path.position() - lead, path.position() + lead); };
     auto at_box = [&](const VecX& th) {  // pressed against the lead box (not against a joint limit)
@@ -560,7 +566,10 @@ void InteractiveController::run() {
       if (cycles <= 0) return;
       const PathRunner::Cycles st = runner.advance(cycles, remember);
       if (st.solves == 0) return;
-      if (!st.reached) ++path_failures;
+      if (!st.reached) {
+        ++path_failures;
+        path_failed = true;
+      }
       if (st.max_correction > options_.snap_tolerance) note_snap(st.max_correction);
       margin_due = true;
       checked = false;
@@ -611,6 +620,8 @@ void InteractiveController::run() {
         stall.clear();
         done = false;
         checked = false;
+        failed_follows = 0;
+        path_blocked = false;
       }
       if (planning.valid() && planning.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
         ReturnPlan plan = planning.get();
@@ -648,6 +659,22 @@ void InteractiveController::run() {
         }
       }
       advance_path();
+      if (path_failed) {
+        // the path holds where the object was last solved (PathRunner); the optimizer goes on
+        // from there, or, at the second failure for these targets, stops there
+        path_failed = false;
+        if (parked) {  // the way back did not go as simulated: no plan to trust any more
+          abandon_plan();
+          parked = false;
+          ++unplanned;
+        }
+        sync_to_path();
+        opt->reset_memory();
+        stall.clear();
+        path_blocked = ++failed_follows >= 2;
+        done = path_blocked;
+        checked = false;
+      }
       const bool arrived = parked ? !planning.valid() && runner.arrived() : path.arrived(opt->theta());
       if (arrived && !checked && (done || parked)) {
         checked = true;
@@ -677,7 +704,8 @@ void InteractiveController::run() {
       // a sample of the path: joints where the object was solved, at the time the path was there
       s.theta = path_scene_->theta();
       s.velocity = runner.sample_velocity();
-      if (!parked) runner.head_for(opt->theta());  // parked: the way back's points, in turn
+      // parked: the way back's points, in turn; holding: back to the last solved joints
+      if (!parked && !runner.holding()) runner.head_for(opt->theta());
       s.goal = runner.goal();
       s.x = path_scene_->positions();
       s.error = objective_.mean_target_error(s.x);
@@ -704,7 +732,7 @@ void InteractiveController::run() {
         s.status = ControlStatus::IDLE;
         s.status_text = to_string(s.status);
       } else {
-        classify(s, s.theta);
+        classify(s, s.theta, path_blocked);
       }
       {
         std::lock_guard<std::mutex> lock(state_mutex_);
@@ -732,6 +760,7 @@ void InteractiveController::run() {
     state_.status = ControlStatus::FAILED;
     state_.status_text = std::string(to_string(ControlStatus::FAILED)) + ": " + message;
   }
+  if (path_scene_) path_scene_->set_interrupt(nullptr);  // it refers to this run's path
   {
     std::lock_guard<std::mutex> lock(state_mutex_);  // no lost wake-up for wait_settled
     running_ = false;

@@ -11,6 +11,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -120,7 +121,7 @@ struct ControllerState {
   long snap_throughs = 0;     ///< branch jumps detected along the path (see snap_tolerance)
   double last_snap_time = -1.0;  ///< controller time of the last one (s), -1 before any
   double last_snap_size = 0.0;   ///< its size (m, largest node distance from the prediction)
-  long path_failures = 0;     ///< path samples where statics failed (x then lags theta)
+  long path_failures = 0;     ///< follows that found no equilibrium along the path (it then holds where x was solved)
   long retraced_returns = 0;  ///< restores that took another way than the straight one (it would snap)
   /// Restores for which no simulated way back ended on the state returned to: the straight way
   /// was taken, and the object ends on another equilibrium (counted as a snap-through too).
@@ -157,6 +158,10 @@ class InteractiveController {
   /// Stop and join the thread, leaving the scene at the published state. No-op when stopped.
   void stop();
   bool running() const { return running_.load(); }
+  /// Fault injection, for tests of a path the object cannot follow: statics along the published
+  /// path fails wherever fails_at(joints) is true, as when no equilibrium is found there (the
+  /// object snaps or buckles). Takes effect at the next start().
+  void set_path_fault(std::function<bool(const VecX&)> fails_at) { path_fault_ = std::move(fails_at); }
 
   /// Set, move or add the target of one node (m). @throws for a bad node or a non-finite target.
   void set_target(Index node, const Vec3& target);
@@ -208,9 +213,10 @@ class InteractiveController {
   void run();
   bool apply_pending(std::optional<Restore>& restore);  // thread side: staged targets into the objective
   bool has_targets() const;
-  void classify(ControllerState& s, const VecX& theta) const;
+  void classify(ControllerState& s, const VecX& theta, bool path_blocked) const;
   std::shared_ptr<ShapeScene> scene_;
   std::unique_ptr<ShapeScene> path_scene_;
+  std::function<bool(const VecX&)> path_fault_;
   ControllerOptions options_;
   Objective objective_;
   std::shared_ptr<NodeTargets> node_targets_;

@@ -17,6 +17,7 @@ void PathRunner::head_for(const VecX& goal) {
   route_.assign(1, goal);
   at_ = 0;
   stop_first_ = false;
+  holding_ = false;
 }
 
 void PathRunner::follow_route(std::vector<VecX> route, bool stop_first) {
@@ -24,6 +25,7 @@ void PathRunner::follow_route(std::vector<VecX> route, bool stop_first) {
   route_ = std::move(route);
   at_ = 0;
   stop_first_ = stop_first;
+  holding_ = false;
 }
 
 void PathRunner::step_cycle(Cycles& out) {
@@ -36,14 +38,21 @@ void PathRunner::step_cycle(Cycles& out) {
   path_.advance(route_[at_], 1);
   ++cycles_;
   const double moved = (path_.position() - scene_.theta()).cwiseAbs().maxCoeff();
-  if (moved >= piece_ || (moved > 0.0 && path_.at_rest())) {
+  if (!holding_ && (moved >= piece_ || (moved > 0.0 && path_.at_rest()))) {
     const PathStepSummary st = scene_.follow(path_.position(), piece_);
     ++out.solves;
     out.reached = out.reached && st.reached;
+    if (!st.reached) {  // hold: back to where the object was last solved (it may be partway)
+      route_.assign(1, scene_.theta());
+      at_ = 0;
+      stop_first_ = false;
+      holding_ = true;
+    }
     out.max_correction = std::max(out.max_correction, st.max_correction);
     sample_cycle_ = cycles_;
     sample_velocity_ = path_.velocity();
   } else if (moved == 0.0 && path_.at_rest()) {
+    holding_ = false;         // back where the object was solved: consistent again
     sample_cycle_ = cycles_;  // resting where the object was solved: a sample of now
     sample_velocity_.setZero(path_.position().size());
   }

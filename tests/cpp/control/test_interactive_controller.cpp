@@ -151,6 +151,52 @@ TEST(InteractiveController, SaysWhatHoldsAnUnreachableTarget) {
   }
 }
 
+TEST(InteractiveController, StopsWhereThePathFindsNoEquilibriumAndSaysSo) {
+  // where statics finds no equilibrium along the path (the object would snap or buckle), the
+  // path holds where the object was last solved; the optimizer tries once more from there, then
+  // stops: "best reachable (stability)", the path at rest, not retried every cycle
+  VecX reached;
+  {
+    auto scene = bar_scene();
+    InteractiveController ctl(scene, {}, nullptr, gauss_newton_options());
+    start_lifting_the_middle(ctl, *scene, 0.03);
+    const ControllerState last = sample_until_settled(ctl, 20.0).samples.back();
+    ASSERT_EQ(last.status, ControlStatus::CONVERGED) << last.status_text;
+    reached = last.theta;
+  }
+  auto scene = bar_scene();
+  const VecX start = scene->theta();
+  const Index node = middle_node(*scene);
+  const Vec3 rest = scene->positions().segment<3>(3 * node);
+  const double allowed = 0.4 * (reached - start).cwiseAbs().maxCoeff();
+  auto fails_at = [start, allowed](const VecX& q) { return (q - start).cwiseAbs().maxCoeff() > allowed; };
+  InteractiveController ctl(scene, {}, nullptr, gauss_newton_options());
+  ctl.set_path_fault(fails_at);
+  start_lifting_the_middle(ctl, *scene, 0.03);
+  const Samples run = sample_until_settled(ctl, 30.0);
+  const ControllerState last = run.samples.back();
+  EXPECT_EQ(last.status, ControlStatus::BEST_REACHABLE) << last.status_text;
+  EXPECT_EQ(last.active_constraint, ActiveConstraint::STABILITY);
+  EXPECT_EQ(last.status_text, "best reachable (stability)");
+  EXPECT_EQ(last.path_failures, 2);  // the first, and the optimizer's second try from the path's state
+  EXPECT_FALSE(last.moving);
+  EXPECT_EQ(last.goal, last.theta);  // the robot heads nowhere the object was not solved
+  EXPECT_GT(last.error, 0.005);
+  for (const ControllerState& s : run.samples) EXPECT_FALSE(fails_at(s.theta));  // every sample solved
+  expect_within_limits(run, ctl.path_limits());
+  // the published x is the equilibrium there
+  auto check = scene->twin();
+  check->set_state(last.theta, last.x);
+  EXPECT_TRUE(check->solve(last.theta).converged());
+  EXPECT_LT(max_node_distance(check->positions(), last.x), 1e-6);
+  // and an edit back into what the object can follow is followed
+  ctl.set_target(node, rest);
+  const ControllerState back = sample_until_settled(ctl, 30.0).samples.back();
+  EXPECT_EQ(back.status, ControlStatus::CONVERGED) << back.status_text;
+  EXPECT_EQ(back.path_failures, 2);
+  ctl.stop();
+}
+
 // A state to return to: the controller started, the middle node lifted 2 cm and settled there.
 struct Lifted {
   Index node;

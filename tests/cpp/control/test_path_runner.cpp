@@ -94,5 +94,39 @@ TEST(PathRunner, TheSampleTrailsThePathByLessThanAPieceAndIsNowAtRest) {
   EXPECT_THROW(PathRunner(path_at_rest(*scene), *scene, 0.0, 0.1), std::invalid_argument);
 }
 
+TEST(PathRunner, AFailedFollowHoldsThePathWhereTheObjectWasLastSolved) {
+  // a follow that finds no equilibrium is not retried every cycle, and the path (which the
+  // robot follows) turns back to the last solved joints instead of running on unsolved
+  auto scene = bar_scene();
+  VecX a(4);
+  a << 0.3, 0.3, 0.0, 0.0;
+  bool fail = false;
+  scene->set_interrupt([&] { return fail; });  // an interrupted solve fails its follow
+  PathRunner r(path_at_rest(*scene), *scene, 0.02, 0.1);
+  r.head_for(a);
+  while (r.path().position() == scene->theta() || r.path().at_rest()) ASSERT_TRUE(r.advance(1).reached);
+  ASSERT_LT(r.advance(60).solves, 60);  // moving, solved every few cycles
+  fail = true;
+  const VecX solved = scene->theta();
+  const long before = r.cycles();
+  const PathRunner::Cycles c = r.advance(500);
+  EXPECT_FALSE(c.reached);
+  EXPECT_EQ(c.solves, 1);
+  EXPECT_LT(r.cycles() - before, 10);  // it returned at the failure, not after 500 cycles
+  EXPECT_TRUE(r.holding());
+  EXPECT_EQ(r.goal(), scene->theta());
+  EXPECT_LE((scene->theta() - solved).cwiseAbs().maxCoeff(), 0.02 + 1e-12);
+  int solves = 0;
+  for (int k = 0; k < 5000 && r.holding(); ++k) solves += r.advance(1).solves;
+  EXPECT_EQ(solves, 0);  // no retry while it heads back
+  EXPECT_FALSE(r.holding());
+  EXPECT_TRUE(r.path().at_rest());
+  EXPECT_EQ(r.path().position(), scene->theta());  // at rest where the object is solved
+  fail = false;
+  r.head_for(a);
+  for (int k = 0; k < 20000 && !r.arrived(); ++k) EXPECT_TRUE(r.advance(1).reached);
+  EXPECT_EQ(scene->theta(), a);
+}
+
 }  // namespace
 }  // namespace pliant
