@@ -110,6 +110,15 @@ void bind_control(nb::module_& m) {
            "Returns a StaticsSummary; failure keeps the previous state.")
       .def("solve_reference", PLIANT_GUARDED(solve_reference), nb::call_guard<nb::gil_scoped_release>())
       .def(
+          "solve_from_guess",
+          [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x_guess) {
+            s.check_not_claimed("solve_from_guess");
+            return s.solve_from_guess(theta, flatten(x_guess));
+          },
+          "theta"_a, "x_guess"_a, nb::call_guard<nb::gil_scoped_release>(),
+          "Statics at theta (rad) with Newton started from x_guess ((n, 3), m), e.g. a coarser mesh's\n"
+          "equilibrium interpolated onto this one; no continuation. Failure keeps the previous state.")
+      .def(
           "set_state",
           [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x) {
             s.check_not_claimed("set_state");

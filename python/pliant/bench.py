@@ -123,8 +123,10 @@ def run_case_in_subprocess(module_args: list[str], label: str) -> dict:
 
 def run_control_scaling(quick: bool = False) -> list[dict]:
     """The control benchmark's scaling cases (pliant.bench_control.scaling_case), one process each."""
-    return [run_case_in_subprocess(["pliant.bench_control", str(c)], f"scaling {c}x{c}")
-            for c in ((3, 6) if quick else (3, 6, 12))]
+    sizes = (3, 6) if quick else (3, 6, 12)
+    return ([run_case_in_subprocess(["pliant.bench_control", str(c)], f"scaling {c}x{c}") for c in sizes]
+            + [run_case_in_subprocess(["pliant.bench_control", "coarse-to-fine", str(c)], f"coarse to fine {c}x{c}")
+               for c in sizes[1:]])
 
 
 def run_statics(sizes, repeats: int) -> list[dict]:

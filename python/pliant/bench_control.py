@@ -8,6 +8,9 @@
 - retarget: after converging on fig5, the curve moved 2 cm up; time to reconverge.
 - scaling: the fig5 case on bars of 1.5k, 12k and 93k tets (Gauss-Newton): time per iteration,
   to 1% of the final error, and the peak memory of a process running only that case.
+- coarse to fine: the fig5 case on the 12k and 93k-tet bars optimized first on the default bar,
+  then finished on the fine one (pliant.control.minimize_coarse_to_fine): whole time, wall and CPU,
+  fine iterations and final error, beside the direct run's in the scaling rows.
 """
 
 from __future__ import annotations
@@ -96,12 +99,33 @@ def scaling_case(cells: int) -> dict:
                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0})
 
 
+def coarse_to_fine_case(cells: int) -> dict:
+    fine = scenes.yumi_bar(mesh=make_bar(cells))
+    coarse = scenes.yumi_bar()
+
+    def objective_for(scene):
+        centre = scene.centerline_target()
+        centre.set_curve(s_curve(centre))
+        return scene.objective(centre)
+
+    r = control.minimize_coarse_to_fine(fine, coarse, objective_for)
+    return {"case": f"coarse to fine fig5, {fine.mesh.num_tets} tets", "method": "gauss_newton",
+            "time_to_1pct_ms": "", "total_ms": r.wall_time * 1e3, "cpu_ms": r.cpu_time * 1e3,
+            "iterations": f"{r.coarse.iterations} + {r.fine.iterations}",
+            "statics_solves": r.coarse.statics_solves + r.fine.statics_solves, "final_error_mm": r.fine.mean_error_mm,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "status": f"{r.status.name} (fine start {r.fine_start})"}
+
+
 COLUMNS = [
     ("case", "case", "{}"), ("method", "method", "{}"), ("time_to_1pct_ms", "to 1% ms", "{:.1f}"),
-    ("total_ms", "total ms", "{:.1f}"), ("iterations", "iters", "{}"), ("statics_solves", "statics", "{}"),
+    ("total_ms", "total ms", "{:.1f}"), ("cpu_ms", "CPU ms", "{:.1f}"), ("iterations", "iters", "{}"), ("statics_solves", "statics", "{}"),
     ("final_error_mm", "final error mm", "{:.4f}"), ("ms_per_iteration", "ms/iter", "{:.1f}"),
     ("peak_rss_mb", "peak RSS MB", "{:.0f}"), ("status", "status", "{}"),
 ]
 
 if __name__ == "__main__":
-    print(json.dumps(scaling_case(int(sys.argv[1]))))
+    if sys.argv[1] == "coarse-to-fine":
+        print(json.dumps(coarse_to_fine_case(int(sys.argv[2]))))
+    else:
+        print(json.dumps(scaling_case(int(sys.argv[1]))))

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import atexit
 import copy
+import dataclasses
 import threading
+import time
 import weakref
 
 import numpy as np
@@ -63,7 +65,7 @@ class Objective(_ctl.Objective):
 __all__ = [
     "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
     "Smoothness", "StabilityBarrier", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
-    "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "ControllerFailed", "PathLimits", "JointPath",
+    "OptimizationResult", "minimize", "minimize_coarse_to_fine", "CoarseToFineResult", "make_options", "METHODS", "Controller", "ControllerFailed", "PathLimits", "JointPath",
     "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "time_to_1_percent", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",
 ]
 
@@ -107,6 +109,73 @@ def minimize(scene, objective: Objective, theta_start=None, method: str = "gauss
         if failures:
             r.fail_physics_check("converged, but the state fails the physics check: " + "; ".join(failures))
     return r
+
+
+@dataclasses.dataclass
+class CoarseToFineResult:
+    """What :func:`minimize_coarse_to_fine` did: the coarse optimization, the fine one (started
+    from the coarse joints), and the whole run's wall and CPU time (s)."""
+
+    coarse: OptimizationResult
+    fine: OptimizationResult
+    wall_time: float
+    cpu_time: float
+    fine_start: str  #: how the fine mesh's first equilibrium was found: "interpolated" or "continuation"
+
+    @property
+    def status(self) -> OptimizerStatus:
+        return self.fine.status
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.fine.theta
+
+    @property
+    def mean_error(self) -> float:
+        return self.fine.mean_error
+
+
+def minimize_coarse_to_fine(fine, coarse, objective_for, theta_start=None, method: str = "gauss_newton",
+                            coarse_method: str | None = None, fine_relative_tolerance: float = 1e-3,
+                            **options) -> CoarseToFineResult:
+    """Optimize on a coarse mesh of the object first, then finish on the fine mesh from the coarse
+    joint angles: on a fine mesh every outer iteration costs seconds (a 93k-tet bar: about 2 s a
+    factorization), and most of them are spent far from the answer, where the coarse mesh is as
+    good a guide.
+
+    ``fine`` and ``coarse`` are :class:`pliant.scenes.Scene` s of the same object, robot and grips
+    (e.g. ``yumi_bar(mesh=make_bar(12))`` and ``yumi_bar()``); ``objective_for(scene)`` builds the
+    objective on either (a centre-line target is the same curve on both; node targets must name
+    each mesh's own nodes). The fine mesh's first equilibrium, at the coarse answer, is solved
+    from the coarse equilibrium interpolated onto it (one Newton solve) and, if that fails, by
+    continuation from the fine mesh's current state. The fine run stops once an iteration lowers
+    the objective by less than ``fine_relative_tolerance`` (0.1 %): from the coarse answer it gets
+    within that in a few iterations, and the rest of a full run creeps along a flat valley at
+    seconds an iteration (on the 11664-tet bar: 3 iterations reach 0.3 % above the error that 20
+    more reach). ``options`` set OptimizerOptions fields of both runs (a relative_tolerance there
+    overrides fine_relative_tolerance). Use it when one fine iteration costs much more than the
+    whole coarse run."""
+    from .mesh import interpolate_on_mesh
+
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    coarse_result = minimize(coarse, objective_for(coarse), theta_start, coarse_method or method, **options)
+    if coarse_result.status not in (OptimizerStatus.CONVERGED, OptimizerStatus.MAX_ITERATIONS,
+                                    OptimizerStatus.LINE_SEARCH_FAILED, OptimizerStatus.TIME_LIMIT):
+        raise RuntimeError(f"the coarse optimization failed: {coarse_result.brief_report()}")
+    theta = np.asarray(coarse_result.theta, dtype=np.float64)
+    guess = interpolate_on_mesh(coarse.mesh, coarse.positions, fine.mesh.rest_positions)
+    start = "interpolated"
+    summary = fine.core.solve_from_guess(theta, guess)
+    if not summary.converged:
+        start = "continuation"
+        if not fine.core.solved:
+            fine.solve()
+        summary = fine.core.solve(theta)
+        if not summary.converged:
+            raise RuntimeError(f"statics on the fine mesh failed at the coarse answer: {summary.brief_report()}")
+    fine_options = {"relative_tolerance": fine_relative_tolerance, **options}
+    fine_result = minimize(fine, objective_for(fine), theta, method, **fine_options)
+    return CoarseToFineResult(coarse_result, fine_result, time.perf_counter() - wall0, time.process_time() - cpu0, start)
 
 
 PathLimits = _ctl.PathLimits

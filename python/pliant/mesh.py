@@ -26,6 +26,7 @@ __all__ = [
     "make_square_frame",
     "make_bar",
     "place_mesh",
+    "interpolate_on_mesh",
     "load_mesh",
     "save_mesh",
     "load_surface_mesh",
@@ -83,6 +84,56 @@ def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
         raise ValueError("rotation must be a proper 3 x 3 rotation matrix")
     X = mesh.rest_positions @ R.T + np.asarray(translation, dtype=np.float64)
     return TetMesh(np.ascontiguousarray(X), mesh.tets)
+
+
+def interpolate_on_mesh(mesh: TetMesh, values, points) -> np.ndarray:
+    """Values given at a mesh's nodes ((n, k), or (n,)), interpolated linearly (barycentric in
+    the rest tetrahedron holding each point) at rest-space ``points`` (m, 3).
+
+    A point outside the mesh (a coarser mesh of a curved object misses slivers of it) takes the
+    tetrahedron it is least outside of, extrapolated linearly. Used to carry a coarse mesh's
+    equilibrium over to a finer mesh of the same object."""
+    X = np.asarray(mesh.rest_positions, dtype=np.float64)
+    T = np.asarray(mesh.tets, dtype=np.int64)
+    V = np.asarray(values, dtype=np.float64)
+    P = np.asarray(points, dtype=np.float64)
+    if V.shape[0] != len(X):
+        raise ValueError(f"interpolate_on_mesh: {V.shape[0]} values for a mesh of {len(X)} nodes")
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"interpolate_on_mesh: points must be (m, 3), got {P.shape}")
+    if not (np.all(np.isfinite(V)) and np.all(np.isfinite(P))):
+        raise ValueError("interpolate_on_mesh: values and points must be finite")
+    origin = X[T[:, 0]]
+    edges = np.stack([X[T[:, k]] - origin for k in (1, 2, 3)], axis=2)  # (t, 3, 3), columns are edges
+    inverse = np.linalg.inv(edges)
+
+    def weights_in(p, tets):  # barycentric coordinates of points p (m, 3) in tets (m, c): (m, c, 4)
+        b = np.einsum("mcij,mcj->mci", inverse[tets], p[:, None, :] - origin[tets])
+        return np.concatenate([1.0 - b.sum(axis=2, keepdims=True), b], axis=2)
+
+    def best_of(p, tets):  # the candidate each point is inside of (or least outside of)
+        w = weights_in(p, tets)
+        k = np.argmax(w.min(axis=2), axis=1)
+        rows = np.arange(len(p))
+        return tets[rows, k], w[rows, k], w[rows, k].min(axis=1)
+
+    # candidates: the tetrahedra with the nearest centroids; points inside none of them (a
+    # coarse mesh's slivers) are searched against every tetrahedron
+    from scipy.spatial import cKDTree
+
+    centroids = X[T].mean(axis=1)
+    k = min(len(T), 24)
+    _, near = cKDTree(centroids).query(P, k=k)
+    near = np.asarray(near, dtype=np.int64).reshape(len(P), k)
+    tet, weights, inside = best_of(P, near)
+    missed = np.flatnonzero(inside < -1e-9)
+    chunk = max(1, 2_000_000 // len(T))
+    for start in range(0, len(missed), chunk):
+        m = missed[start:start + chunk]
+        every = np.broadcast_to(np.arange(len(T)), (len(m), len(T)))
+        tet[m], weights[m], _ = best_of(P[m], every)
+    corner_values = V[T[tet]]  # (m, 4, ...)
+    return np.einsum("mk,mk...->m...", weights, corner_values)
 
 
 def _kuhn_solid(points: np.ndarray, corners: np.ndarray) -> TetMesh:

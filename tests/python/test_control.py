@@ -568,3 +568,73 @@ def test_stability_barrier_keeps_the_controller_away_from_buckling():
     assert held.stability_margin > 1.2 * free.stability_margin and held.error > free.error
     assert held.status == control.ControlStatus.BEST_REACHABLE
     assert held.active_constraint == control.ActiveConstraint.STABILITY and "stability" in held.status_text
+
+
+# --- coarse to fine ---------------------------------------------------------------------------
+def _s_curve_objective(scene):
+    centre = scene.centerline_target()
+    centre.set_curve(pliant.scenes.s_curve(centre))
+    return scene.objective(centre)
+
+
+def test_interpolation_on_a_mesh_is_exact_for_affine_fields_and_names_bad_input():
+    from pliant.mesh import interpolate_on_mesh, make_bar
+
+    coarse, fine = make_bar(3), make_bar(5)
+    A = np.array([[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [0.0, -0.2, 1.2]])
+    b = np.array([0.01, -0.02, 0.3])
+    values = coarse.rest_positions @ A.T + b
+    out = interpolate_on_mesh(coarse, values, fine.rest_positions)
+    np.testing.assert_allclose(out, fine.rest_positions @ A.T + b, atol=1e-14)
+    outside = np.array([[0.2, 0.0, 0.0], [0.0, 0.05, 0.0]])  # beyond an end, beside the bar
+    np.testing.assert_allclose(interpolate_on_mesh(coarse, values, outside), outside @ A.T + b, atol=1e-14)
+    scalar = interpolate_on_mesh(coarse, coarse.rest_positions[:, 0], fine.rest_positions)
+    np.testing.assert_allclose(scalar, fine.rest_positions[:, 0], atol=1e-14)
+    with pytest.raises(ValueError, match="values for a mesh of"):
+        interpolate_on_mesh(coarse, values[:-1], fine.rest_positions)
+    with pytest.raises(ValueError, match="points must be"):
+        interpolate_on_mesh(coarse, values, fine.rest_positions[:, :2])
+    bad = values.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        interpolate_on_mesh(coarse, bad, fine.rest_positions)
+
+
+def test_solve_from_a_coarse_meshs_equilibrium_finds_the_fine_one():
+    from pliant.mesh import interpolate_on_mesh, make_bar
+
+    coarse = pliant.scenes.yumi_bar()
+    fine, reference = (pliant.scenes.yumi_bar(mesh=make_bar(4)) for _ in range(2))
+    theta = coarse.theta0 + np.radians(np.r_[4, -3, 2, 5, 0, 3, 0, -4, 3, -2, 5, 0, 3, 0])
+    assert coarse.solve(theta).converged
+    assert reference.core.solve(theta).converged  # by continuation from the rest state
+    guess = interpolate_on_mesh(coarse.mesh, coarse.positions, fine.mesh.rest_positions)
+    s = fine.core.solve_from_guess(theta, guess)
+    assert s.converged and s.iterations <= 8, s
+    np.testing.assert_array_equal(fine.theta, theta)
+    assert np.abs(fine.positions - reference.positions).max() < 1e-6  # the same equilibrium
+    # bad input is named and leaves the solved state as it was
+    x = fine.positions.copy()
+    with pytest.raises(ValueError, match="x_guess contains NaN"):
+        fine.core.solve_from_guess(theta, np.full_like(guess, np.nan))
+    with pytest.raises(ValueError, match="size of x_guess"):
+        fine.core.solve_from_guess(theta, guess[:-1])
+    mirrored = guess.copy()
+    mirrored[:, 2] *= -1.0  # every element turned inside out
+    with pytest.raises(ValueError, match="solve_from_guess"):
+        fine.core.solve_from_guess(theta, mirrored)
+    np.testing.assert_array_equal(fine.positions, x)
+
+
+def test_coarse_to_fine_reaches_the_fine_optimum_in_a_few_fine_iterations():
+    from pliant.mesh import make_bar
+
+    direct_scene, fine = (pliant.scenes.yumi_bar(mesh=make_bar(4)) for _ in range(2))
+    direct = control.minimize(direct_scene, _s_curve_objective(direct_scene), direct_scene.theta0)
+    r = control.minimize_coarse_to_fine(fine, pliant.scenes.yumi_bar(), _s_curve_objective)
+    assert r.fine_start == "interpolated"
+    assert r.status == control.OptimizerStatus.CONVERGED and r.coarse.status == control.OptimizerStatus.CONVERGED
+    assert r.mean_error <= 1.01 * direct.mean_error, (r.mean_error, direct.mean_error)
+    assert r.fine.iterations <= 6 and direct.iterations >= 15, (r.fine.iterations, direct.iterations)
+    np.testing.assert_array_equal(fine.theta, r.theta)
+    assert r.cpu_time > 0 and r.wall_time > 0

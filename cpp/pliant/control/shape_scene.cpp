@@ -147,6 +147,28 @@ void ShapeScene::restore_state(const VecX& theta, const VecX& x) {
 
 StaticsSummary ShapeScene::solve_reference() { return solve(theta0_); }
 
+StaticsSummary ShapeScene::solve_from_guess(ConstRef<VecX> theta, ConstRef<VecX> x_guess) {
+  PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.solve_from_guess: size of theta");
+  PLIANT_CHECK_SIZE(x_guess.size(), 3 * mesh_->num_nodes(), "ShapeScene.solve_from_guess: size of x_guess");
+  if (!theta.allFinite()) throw_invalid("ShapeScene.solve_from_guess: theta contains NaN or infinity");
+  if (!x_guess.allFinite()) throw_invalid("ShapeScene.solve_from_guess: x_guess contains NaN or infinity");
+  ensure_built();
+  std::string why;
+  if (!problem_->is_admissible(x_guess, &why)) throw_invalid("ShapeScene.solve_from_guess: ", why);
+  grips_.set_theta(theta);
+  const StaticsSummary s = solver_->solve(as_positions(x_guess));
+  ++statics_solves_;
+  if (s.converged()) {
+    theta_ = theta;
+    x_ = solver_->positions();
+    solved_ = true;
+  } else {
+    restore_state(theta_, x_);
+  }
+  last_summary_ = s;
+  return s;
+}
+
 PathStepSummary ShapeScene::follow(ConstRef<VecX> theta, double max_piece) {
   PLIANT_CHECK_SIZE(theta.size(), robot_->nq(), "ShapeScene.follow: size of theta");
   if (!theta.allFinite()) throw_invalid("ShapeScene.follow: theta contains NaN or infinity");

@@ -58,6 +58,12 @@ class ShapeScene {
   StaticsSummary solve(ConstRef<VecX> theta, bool continuation = true);
   /// The rest state solved at theta0 (the first solve); also resets to it later.
   StaticsSummary solve_reference();
+  /// Solve statics at theta with Newton started from x_guess instead of the current state, e.g.
+  /// the equilibrium of a coarser mesh of the same object interpolated onto this one (much
+  /// cheaper than continuation from the rest state on a fine mesh). No continuation; on failure
+  /// the previous state is kept. @throws std::invalid_argument for wrong sizes, non-finite
+  /// values or a guess that inverts an element.
+  StaticsSummary solve_from_guess(ConstRef<VecX> theta, ConstRef<VecX> x_guess);
 
   /// Return to a state (theta, x) this scene converged to before, exactly: x(theta) can have
   /// several equilibria (a buckled bar), so re-solving at theta from elsewhere is not the same.
