@@ -1,5 +1,8 @@
 """Statics through the bindings, checked against an independent numpy implementation."""
 
+import os
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -161,3 +164,17 @@ def test_vtu_export_reads_back(held_bar, tmp_path):
     assert data.cell_data["volume_ratio"].shape == (held_bar.mesh.num_tets,)
     with pytest.raises(ValueError, match="suffix"):
         held_bar.export(tmp_path / "state.txt")
+
+
+def test_blas_threads_are_one_unless_pliant_blas_threads_says_otherwise():
+    # the thread count is chosen when a factorization is analysed: one by default, N for
+    # PLIANT_BLAS_THREADS=N, and for "auto" one below 10 Gflop (the default bar has 5 Mflop)
+    code = ("from pliant import scenes; import re; "
+            "print(re.search(r'BLAS threads (\\d+)', scenes.yumi_bar().core.solver.linear_solver).group(1))")
+    for value, expected in ((None, "1"), ("3", "3"), ("auto", "1")):
+        env = {k: v for k, v in os.environ.items() if k != "PLIANT_BLAS_THREADS"}
+        if value is not None:
+            env["PLIANT_BLAS_THREADS"] = value
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.strip() == expected, (value, out.stdout)

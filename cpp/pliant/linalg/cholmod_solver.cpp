@@ -4,13 +4,18 @@
 
 #include <cstring>
 #include <sstream>
+#include <string>
 
 #ifdef _OPENMP
 #include <omp.h>
 #endif
 #include <dlfcn.h>
 
+#include <algorithm>
 #include <cstdlib>
+#include <mutex>
+#include <shared_mutex>
+#include <thread>
 
 namespace pliant {
 namespace {
@@ -40,27 +45,41 @@ class SerialOpenMpScope {
 };
 
 // The BLAS under CHOLMOD may be a threaded OpenBLAS, whose idle threads spin (sched_yield)
-// between the many small dense updates of a supernodal factorization: on 2 cores that cost
-// more than it gained. Use one BLAS thread unless PLIANT_BLAS_THREADS says otherwise. Only the
-// system OpenBLAS is affected (numpy's bundled copy has its own symbols).
-void limit_blas_threads() {
-  static const bool done = [] {
-    using SetThreads = void (*)(int);
-    auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-    if (set != nullptr) {
-      const char* env = std::getenv("PLIANT_BLAS_THREADS");
-      const int n = env != nullptr ? std::max(1, std::atoi(env)) : 1;
-      set(n);
-    }
-    return true;
-  }();
-  (void)done;
+// between the many small dense updates of a supernodal factorization: on 2 cores that cost more
+// than it gained on small factorizations; on a fine mesh it gains on an idle machine and loses
+// twice over on a busy one (93k tets: 1.96 -> 1.51 s idle, 1.56 -> 3.28 s with the other core
+// busy). So BLAS runs on one thread unless PLIANT_BLAS_THREADS says otherwise: a number fixes
+// it for every factorization; "auto" gives factorizations of at least kParallelBlasFlops every
+// core. The count is process-wide (openblas_set_num_threads) and changing it while another
+// thread is inside BLAS is not safe, so such a factorization takes the BLAS exclusively (no
+// other CHOLMOD call of the process in flight), raises the count for its duration and lowers
+// it again; every other factorization and solve shares the lock. Only the system OpenBLAS is
+// affected (numpy's bundled copy has its own symbols).
+using SetThreads = void (*)(int);
+
+struct BlasThreads {
+  SetThreads set = nullptr;
+  int fixed = 1;  // PLIANT_BLAS_THREADS, or 0 for "auto": chosen by size
+  int cores = 1;
+  std::shared_mutex in_use;
+  BlasThreads() {
+    set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+    if (const char* env = std::getenv("PLIANT_BLAS_THREADS"))
+      fixed = std::string(env) == "auto" ? 0 : std::max(1, std::atoi(env));
+    cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    if (set != nullptr) set(fixed > 0 ? fixed : 1);
+  }
+};
+
+BlasThreads& blas() {
+  static BlasThreads b;
+  return b;
 }
 
 }  // namespace
 
 CholmodSolver::CholmodSolver(Mode mode) : mode_(mode) {
-  limit_blas_threads();
+  blas();
   cholmod_start(&common_);
   common_.print = 0;  // statuses are reported through our Summary, not stdout
   common_.error_handler = nullptr;
@@ -112,13 +131,25 @@ void CholmodSolver::analyze_pattern(const SparseMatrix& upper) {
   factor_ = cholmod_analyze(&A, &common_);
   if (factor_ == nullptr)
     throw std::runtime_error("CHOLMOD analysis failed (status " + std::to_string(common_.status) + ")");
+  const BlasThreads& b = blas();
+  blas_threads_ = b.fixed > 0 ? b.fixed : (b.set != nullptr && common_.fl >= kParallelBlasFlops ? b.cores : 1);
 }
 
 bool CholmodSolver::factorize(const SparseMatrix& upper) {
   if (factor_ == nullptr) throw std::logic_error("CholmodSolver::factorize before analyze_pattern");
   cholmod_sparse A = view(upper);
   SerialOpenMpScope serial;
-  const int done = cholmod_factorize(&A, factor_, &common_);
+  BlasThreads& b = blas();
+  int done = 0;
+  if (b.fixed == 0 && blas_threads_ > 1) {
+    std::unique_lock<std::shared_mutex> alone(b.in_use);
+    b.set(blas_threads_);
+    done = cholmod_factorize(&A, factor_, &common_);
+    b.set(1);
+  } else {
+    std::shared_lock<std::shared_mutex> shared(b.in_use);
+    done = cholmod_factorize(&A, factor_, &common_);
+  }
   ok_ = done != 0 && common_.status == CHOLMOD_OK && factor_->minor == factor_->n;
   return ok_;
 }
@@ -136,6 +167,7 @@ MatX CholmodSolver::solve(ConstRef<MatX> rhs) const {
   B.xtype = CHOLMOD_REAL;
   B.dtype = CHOLMOD_DOUBLE;
   SerialOpenMpScope serial;
+  std::shared_lock<std::shared_mutex> shared(blas().in_use);
   cholmod_dense* X = cholmod_solve(CHOLMOD_A, factor_, &B, &common_);
   if (X == nullptr) throw std::runtime_error("CHOLMOD solve failed (status " + std::to_string(common_.status) + ")");
   MatX out = Eigen::Map<MatX>(static_cast<double*>(X->x), b.rows(), b.cols());
@@ -147,7 +179,8 @@ std::string CholmodSolver::describe() const {
   std::ostringstream s;
   s << "CHOLMOD " << (factor_ != nullptr && factor_->is_super ? "supernodal" : "simplicial") << " LL'";
   if (factor_ != nullptr) s << ", ordering " << (factor_->ordering == CHOLMOD_METIS ? "METIS" : "AMD");
-  s << ", nnz(L) " << static_cast<long long>(common_.lnz) << ", " << common_.fl / 1e6 << " Mflop";
+  s << ", nnz(L) " << static_cast<long long>(common_.lnz) << ", " << common_.fl / 1e6 << " Mflop, BLAS threads "
+    << blas_threads_;
   return s.str();
 }
 

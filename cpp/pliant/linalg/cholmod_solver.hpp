@@ -20,6 +20,13 @@ class CholmodSolver final : public LinearSolver {
   MatX solve(ConstRef<MatX> rhs) const override;
   bool has_factorization() const override { return ok_; }
   std::string describe() const override;
+  /// BLAS threads the numeric factorization runs on: one, PLIANT_BLAS_THREADS=N for N, or with
+  /// PLIANT_BLAS_THREADS=auto every core for factorizations of at least kParallelBlasFlops.
+  int blas_threads() const { return blas_threads_; }
+  /// Flops of the factorization (CHOLMOD's analysis) from which "auto" runs BLAS on every core:
+  /// on an idle machine 2 threads cut a 93k-tet factorization (17.5 Gflop) by a quarter but
+  /// slowed an 11k-tet one (0.26 Gflop) by a sixth.
+  static constexpr double kParallelBlasFlops = 1e10;
 
  private:
   cholmod_sparse view(const SparseMatrix& upper) const;
@@ -27,6 +34,7 @@ class CholmodSolver final : public LinearSolver {
   mutable cholmod_common common_;
   cholmod_factor* factor_ = nullptr;
   bool ok_ = false;
+  int blas_threads_ = 1;
 };
 
 }  // namespace pliant
