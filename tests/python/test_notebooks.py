@@ -70,6 +70,9 @@ def _bar_counts():
 BAR_NODES, BAR_LAYERS = _bar_counts()
 FRAME_NODES = pliant.mesh.default_frame().num_nodes
 JOINTS = 14
+# the shipped example objects' node counts, in the order the notebook draws them
+EXAMPLE_NODES = [pliant.load_mesh(pliant.data.meshes_dir() / "objects" / f"{n}.msh").num_nodes
+                 for n in ("u_part", "ring", "plate")]
 
 
 def lines(*points):
@@ -84,6 +87,10 @@ EXPECTED = {
         [lines(None, None)],  # objective per iteration, L-BFGS and Gauss-Newton
         # start, two results, their centroid heights, the start's, the node target
         [{"lines": [2, 2, 2, 1], "scatters": [BAR_NODES] * 3}],
+    ],
+    "example_objects.ipynb": [
+        # per object, in its plane then from the side: start, posed, gripped nodes, the target
+        [{"lines": [], "scatters": [n, n, None, 1]} for n in EXAMPLE_NODES] * 2,
     ],
     "fig4_frame_targets.ipynb": [
         # before/after, top and front view: nodes, gripped nodes, the 4 targets, the 4 target nodes
