@@ -1,6 +1,7 @@
 """Reading and writing tetrahedral meshes.
 
-Three file formats are supported, chosen by file suffix:
+Three file formats have pliant's own readers and writers, chosen by file suffix (others, and
+binary ``.msh``, go through meshio: see :mod:`pliant.io_meshio`):
 
 * ``.msh``  -- Gmsh, ASCII MSH 4.1 / 4.0 / 2.2 (read), ASCII MSH 4.1 (write);
 * ``.vtu``  -- VTK XML UnstructuredGrid, ``ascii``, ``binary`` and
@@ -148,23 +149,58 @@ def write_tet_mesh(
     Raises:
         ValueError: unknown suffix, bad shapes, or data the format cannot store.
     """
+    from .io_meshio import MESHIO_FORMATS, MeshioFailure, write_with_meshio
+
     writers = {".msh": write_msh, ".vtu": write_vtu, ".mesh": write_medit}
     suffix = Path(path).suffix.lower()
+    if suffix in MESHIO_FORMATS:
+        checked = _prepare_write(points, tets, point_data, cell_data)  # pliant's checks first
+        try:
+            write_with_meshio(path, *checked)
+        except MeshioFailure as e:
+            raise ValueError(f"{os.fspath(path)}: {e}") from None
+        return
     if suffix not in writers:
         raise ValueError(f"{os.fspath(path)}: {_unknown_suffix(suffix)}")
     writers[suffix](path, points, tets, point_data, cell_data)
 
 
 def _reader_for(path: PathLike) -> Callable[[PathLike], TetMeshData]:
+    from .io_meshio import MESHIO_FORMATS
+
     readers = {".msh": read_msh, ".vtu": read_vtu, ".mesh": read_medit}
     suffix = Path(path).suffix.lower()
+    if suffix == ".msh" and _is_binary_msh(path):
+        return functools.partial(_read_through_meshio, file_format="gmsh")
+    if suffix in MESHIO_FORMATS:
+        return functools.partial(_read_through_meshio, file_format=MESHIO_FORMATS[suffix])
     if suffix not in readers:
         raise MeshFormatError(path, None, _unknown_suffix(suffix))
     return readers[suffix]
 
 
+def _read_through_meshio(path: PathLike, file_format: str) -> TetMeshData:
+    from .io_meshio import MeshioFailure, read_with_meshio
+
+    try:
+        return _mesh(*read_with_meshio(path, file_format))
+    except MeshioFailure as e:
+        raise MeshFormatError(path, None, str(e)) from None
+
+
+def _is_binary_msh(path: PathLike) -> bool:
+    """A Gmsh file whose $MeshFormat says file-type 1 (binary): read through meshio."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64).split(b"\n")
+    except OSError:
+        return False  # the reader reports it
+    return len(head) > 1 and head[0].strip() == b"$MeshFormat" and head[1].split()[1:2] == [b"1"]
+
+
 def _unknown_suffix(suffix: str) -> str:
-    return f"unknown suffix {suffix!r} (supported: .msh, .vtu, .mesh)"
+    return (f"unknown suffix {suffix!r} (supported: .msh, .vtu, .mesh; through meshio: "
+            ".vtk, .xdmf, .xmf, .inp)")
 
 
 # --------------------------------------------------------------------------

@@ -196,7 +196,8 @@ def make_ring(radius: float = 0.15, width: float = 0.02, thickness: float = 0.02
 
 
 def load_mesh(path: str | PathLike, fix_orientation: bool = False) -> TetMesh:
-    """Read a tetrahedral mesh from Gmsh ``.msh``, VTK ``.vtu`` or Medit ``.mesh``.
+    """Read a tetrahedral mesh from Gmsh ``.msh``, VTK ``.vtu`` or Medit ``.mesh`` (pliant's own
+    readers), or ``.vtk``, ``.xdmf``, ``.inp`` and binary ``.msh`` (through meshio).
 
     ``fix_orientation=True`` swaps two nodes of every negatively oriented element instead of
     rejecting it (many exporters use the opposite convention). Malformed files raise
@@ -217,7 +218,8 @@ def load_mesh(path: str | PathLike, fix_orientation: bool = False) -> TetMesh:
 
 
 def save_mesh(path: str | PathLike, mesh: TetMesh, point_data=None, cell_data=None) -> None:
-    """Write a mesh's rest state (with optional data arrays) as ``.msh``, ``.vtu`` or ``.mesh``."""
+    """Write a mesh's rest state (with optional data arrays) as ``.msh``, ``.vtu`` or ``.mesh``,
+    or through meshio as ``.vtk``, ``.xdmf`` or ``.inp``."""
     _io.write_tet_mesh(path, mesh.rest_positions, mesh.tets, point_data=point_data, cell_data=cell_data)
 
 

@@ -606,7 +606,6 @@ def test_base_msh_is_valid(tmp_path: Path) -> None:
         ({21: "1 1 2.5 3 4"}, None, 21, "invalid integer '2.5'"),
         ({14: "0 nan 0"}, None, 14, "non-finite coordinate in node tag 3"),
         ({20: "2 1 2 2", 21: "1 1 2 3", 22: "2 2 3 4"}, None, 18, "no 4-node tetrahedra (element type 4)"),
-        ({2: "4.1 1 8"}, None, 2, "binary .msh files are not supported"),
         ({1: "hello world"}, None, 1, "expected '$MeshFormat'"),
         ({1: "$NOD"}, None, 1, "version 1"),
         ({2: "3.0 0 8"}, None, 2, "MSH version '3.0' is not supported"),
@@ -632,7 +631,6 @@ def test_base_msh_is_valid(tmp_path: Path) -> None:
         "float-tag",
         "nan",
         "no-tets",
-        "binary",
         "wrong-magic",
         "version-1",
         "version-3",
@@ -894,7 +892,7 @@ def test_malformed_medit(tmp_path: Path, changes: dict[int, str], keep: int | No
 
 def test_unknown_suffix(tmp_path: Path) -> None:
     path = write_text(tmp_path, "points.xyz", "0 0 0\n")
-    expect_error(path, None, "unknown suffix '.xyz' (supported: .msh, .vtu, .mesh)")
+    expect_error(path, None, "unknown suffix '.xyz' (supported: .msh, .vtu, .mesh; through meshio: .vtk")
     points, tets = cube_mesh()
     with pytest.raises(ValueError, match=r"unknown suffix '\.xyz'"):
         pio.write_tet_mesh(path, points, tets)
@@ -1002,3 +1000,53 @@ def test_corrupted_files_only_raise_mesh_format_error(tmp_path: Path, suffix: st
             pio.read_tet_mesh(bad)
         except pio.MeshFormatError as error:
             assert error.line is None or error.line >= 1
+
+
+# --------------------------------------------------------------------------
+# Formats through meshio: the mesh and its data, and meshio's failures named
+
+
+@pytest.mark.parametrize("suffix", [".vtk", ".xdmf", ".inp"])
+def test_meshio_formats_round_trip(tmp_path: Path, suffix: str) -> None:
+    points, tets = grid_mesh(2)
+    points[0] = [0.0, 0.0, 0.0]  # the lossy formats (Abaqus writes text) keep ordinary floats
+    data = {"temperature": np.linspace(0.0, 1.0, len(points))} if suffix != ".inp" else None
+    path = tmp_path / f"grid{suffix}"
+    pio.write_tet_mesh(path, points, tets, point_data=data)
+    mesh = pio.read_tet_mesh(path)
+    np.testing.assert_allclose(mesh.points, points, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(mesh.tets, tets)
+    if data:
+        np.testing.assert_allclose(mesh.point_data["temperature"], data["temperature"])
+
+
+def test_binary_msh_is_read_through_meshio(tmp_path: Path) -> None:
+    import meshio
+
+    points, tets = cube_mesh()
+    path = tmp_path / "cube.msh"
+    meshio.write(path, meshio.Mesh(points, [("tetra", tets)]), file_format="gmsh", binary=True)
+    assert b"\n4.1 1 8" in path.read_bytes()[:40]
+    mesh = pio.read_tet_mesh(path)
+    assert same_bits(mesh.points, points) and same_bits(mesh.tets, tets)
+
+
+def test_meshio_failures_are_named_errors_not_exits(tmp_path: Path) -> None:
+    import meshio
+
+    expect_error(write_text(tmp_path, "junk.vtk", "not a vtk file\n1 2 3\n"), None, "junk.vtk", "not a readable vtk file")
+    # a file that says binary Gmsh but is not
+    expect_error(write_text(tmp_path, "fake.msh", "$MeshFormat\n4.1 1 8\ngarbage\n"), None, "not a readable gmsh file")
+    surface = tmp_path / "tri.vtk"
+    meshio.write(surface, meshio.Mesh(np.eye(3), [("triangle", np.array([[0, 1, 2]]))]))
+    expect_error(surface, None, "no 4-node tetrahedra", "triangle")
+    quadratic = tmp_path / "t10.vtk"
+    p10 = np.random.default_rng(0).uniform(size=(10, 3))
+    meshio.write(quadratic, meshio.Mesh(p10, [("tetra10", np.arange(10)[None, :])]))
+    expect_error(quadratic, None, "higher-order tetrahedra are not supported")
+    with pytest.raises(FileNotFoundError, match="missing.inp"):
+        pio.read_tet_mesh(tmp_path / "missing.inp")
+    with pytest.raises(ValueError, match="unknown suffix '.stl'.*through meshio: .vtk"):
+        pio.read_tet_mesh(write_text(tmp_path, "part.stl", "solid x\nendsolid x\n"))
+    with pytest.raises(ValueError, match="points must be finite"):  # pliant's checks before meshio's writer
+        pio.write_tet_mesh(tmp_path / "bad.vtk", np.full((4, 3), np.nan), np.array([[0, 1, 2, 3]]))
