@@ -109,15 +109,19 @@ StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
     solver_->set_positions(as_positions(x_));  // the prediction misled Newton: start where we are
     s = solver_->solve();
   }
+  keep_if_converged(theta, s);
+  return s;
+}
+
+void ShapeScene::keep_if_converged(const VecX& theta, const StaticsSummary& s) {
   ++statics_solves_;
   if (s.converged()) {
     theta_ = theta;
     x_ = solver_->positions();
     solved_ = true;
   } else {
-    restore_state(theta_, x_);
+    restore_state(theta_, x_);  // the solver and the grips back where the scene was
   }
-  return s;
 }
 
 VecX ShapeScene::first_order_prediction(const VecX& theta) const {
@@ -157,14 +161,7 @@ StaticsSummary ShapeScene::solve_from_guess(ConstRef<VecX> theta, ConstRef<VecX>
   if (!problem_->is_admissible(x_guess, &why)) throw_invalid("ShapeScene.solve_from_guess: ", why);
   grips_.set_theta(theta);
   const StaticsSummary s = solver_->solve(as_positions(x_guess));
-  ++statics_solves_;
-  if (s.converged()) {
-    theta_ = theta;
-    x_ = solver_->positions();
-    solved_ = true;
-  } else {
-    restore_state(theta_, x_);
-  }
+  keep_if_converged(theta, s);
   last_summary_ = s;
   return s;
 }

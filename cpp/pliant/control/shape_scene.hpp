@@ -157,6 +157,8 @@ class ShapeScene {
   /// x + (dx/dtheta)(theta - theta_). @pre the exact factorization at the current state is held.
   VecX first_order_prediction(const VecX& theta) const;
   void restore_state(const VecX& theta, const VecX& x);
+  // after a solve at theta: take its state if it converged, else go back to the scene's
+  void keep_if_converged(const VecX& theta, const StaticsSummary& s);
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const TetMesh> mesh_;
   Material material_;
