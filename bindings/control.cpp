@@ -190,7 +190,51 @@ void bind_control(nb::module_& m) {
       .def_prop_ro("solver", [](ShapeScene& s) -> StaticsSolver& { return s.solver(); }, nb::rv_policy::reference_internal)
       .def(
           "volume_ratios", [](ShapeScene& s) { return s.elastic().volume_ratios(s.positions()); },
-          "(m,) J per element at the current state");
+          "(m,) J per element at the current state")
+      .def(
+          "twin",
+          [](const ShapeScene& s) {
+            s.check_not_claimed("twin");
+            return s.twin();
+          },
+          "An independent scene with the same robot, object, parameters and grips, at this scene's state:\n"
+          "e.g. one scene per observed pose in a calibration.")
+      .def_prop_ro("parameters", &ShapeScene::parameters,
+                   "The model parameters in use (a copy): material, grip stiffness, grip offsets.")
+      .def("set_parameters", PLIANT_GUARDED(set_parameters), "parameters"_a, nb::call_guard<nb::gil_scoped_release>(),
+           "Change the model parameters and re-solve statics at the current theta (warm-started from the\n"
+           "first-order prediction); a failure restores the previous parameters and state. Returns the\n"
+           "StaticsSummary.")
+      .def("parameter_names", &ShapeScene::parameter_names,
+           "Names of parameter_sensitivity's columns: youngs_modulus, poisson_ratio, density, grip_stiffness,\n"
+           "grip_offset_<grip>_x/_y/_z per grip.")
+      .def("parameter_force_jacobian", PLIANT_GUARDED(parameter_force_jacobian),
+           nb::call_guard<nb::gil_scoped_release>(), "dF/dp (3n, 4 + 3 grips) at the current state, F = -dE/dx.")
+      .def("parameter_sensitivity", PLIANT_GUARDED(parameter_sensitivity), nb::call_guard<nb::gil_scoped_release>(),
+           "dx/dp = H^-1 dF/dp (3n, 4 + 3 grips) from the factorization at the solution; columns in\n"
+           "parameter_names() order (Pa, 1, kg/m^3, N/m, m).")
+      .def("finite_difference_parameter_sensitivity", PLIANT_GUARDED(finite_difference_parameter_sensitivity),
+           "h"_a = 1e-6, nb::call_guard<nb::gil_scoped_release>(),
+           "Central differences of x(p), each parameter stepped by h times its scale: 2 p statics solves.");
+
+  nb::class_<SceneParameters>(m, "SceneParameters",
+                              "A scene's model parameters (SI): material (E, nu, rho), grip stiffness K (N/m),\n"
+                              "and per grip a rigid offset (3,) in the gripper frame (m).")
+      .def(nb::init<>())
+      .def_rw("material", &SceneParameters::material)
+      .def_rw("grip_stiffness", &SceneParameters::grip_stiffness, "K (N/m)")
+      .def_rw("grip_offsets", &SceneParameters::grip_offsets, "one (3,) offset per grip (m, gripper frame)")
+      .def("to_vector", &SceneParameters::to_vector, "[E, nu, rho, K, offsets...] in parameter_names() order")
+      .def_static("from_vector", &SceneParameters::from_vector, "vector"_a, "num_grips"_a)
+      .def("validate", &SceneParameters::validate)
+      .def("__repr__", [](const SceneParameters& p) {
+        std::string offsets;
+        for (const Vec3& o : p.grip_offsets)
+          offsets += detail::concat(offsets.empty() ? "" : ", ", "[", o[0], ", ", o[1], ", ", o[2], "]");
+        return detail::concat("SceneParameters(E=", p.material.youngs_modulus, ", nu=", p.material.poisson_ratio,
+                              ", rho=", p.material.density, ", grip_stiffness=", p.grip_stiffness, ", grip_offsets=[",
+                              offsets, "])");
+      });
 
   nb::class_<PathStepSummary>(m, "PathStepSummary")
       .def_ro("statics", &PathStepSummary::statics)

@@ -28,6 +28,7 @@ add_executable(pliant_tests
   control/test_path_runner.cpp
   control/test_objective_derivatives.cpp
   control/test_scene_sensitivity.cpp
+  control/test_parameter_sensitivity.cpp
   control/test_optimizers.cpp
   control/test_interactive_controller.cpp
   control/test_clearance_barrier.cpp)

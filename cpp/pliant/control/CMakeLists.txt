@@ -1,5 +1,6 @@
 target_sources(pliant_core PRIVATE
   grip_coupling.hpp grip_coupling.cpp
+  scene_parameters.hpp scene_parameters.cpp
   shape_scene.hpp shape_scene.cpp
   barrier.hpp
   objective.hpp objective.cpp

@@ -5,10 +5,9 @@
 namespace pliant {
 
 GripCoupling::GripCoupling(std::shared_ptr<const RobotModel> robot, Index num_nodes, double stiffness)
-    : robot_(std::move(robot)), num_nodes_(num_nodes), stiffness_(stiffness), data_(*robot_),
+    : robot_(std::move(robot)), num_nodes_(num_nodes), stiffness_(0.0), data_(*robot_),
       gripped_(static_cast<size_t>(num_nodes), 0) {
-  if (!(stiffness > 0.0) || !std::isfinite(stiffness))
-    throw_invalid("GripCoupling: stiffness must be positive and finite (N/m), got ", stiffness);
+  set_stiffness(stiffness);
   theta_ = VecX::Zero(robot_->nq());
 }
 
@@ -65,7 +64,7 @@ void GripCoupling::set_theta(ConstRef<VecX> theta) {
   Index row = 0;
   for (const auto& g : grips_) {
     const Eigen::Isometry3d& T = data_.link_poses[static_cast<size_t>(g.link)];
-    for (Index k = 0; k < g.nodes.size(); ++k, ++row) targets_.row(row) = (T * g.local.row(k).transpose()).transpose();
+    for (Index k = 0; k < g.nodes.size(); ++k, ++row) targets_.row(row) = (T * g.held_point(k)).transpose();
   }
   if (springs_) springs_->set_targets(targets_);
 }
@@ -76,7 +75,7 @@ MatX GripCoupling::force_theta_jacobian() const {
   Mat3X J(3, robot_->nq());
   for (const auto& g : grips_)
     for (Index k = 0; k < g.nodes.size(); ++k) {
-      point_jacobian(*robot_, data_, g.link, g.local.row(k).transpose(), J);
+      point_jacobian(*robot_, data_, g.link, g.held_point(k), J);
       D.middleRows<3>(3 * g.nodes[k]) = K * J;
     }
   return D;
@@ -88,10 +87,41 @@ VecX GripCoupling::force_theta_jacobian_transpose_times(const VecX& lambda) cons
   Mat3X J(3, robot_->nq());
   for (const auto& g : grips_)
     for (Index k = 0; k < g.nodes.size(); ++k) {
-      point_jacobian(*robot_, data_, g.link, g.local.row(k).transpose(), J);
+      point_jacobian(*robot_, data_, g.link, g.held_point(k), J);
       out.noalias() += K * (J.transpose() * lambda.segment<3>(3 * g.nodes[k]));
     }
   return out;
+}
+
+MatX GripCoupling::force_offset_jacobian() const {
+  const double K = stiffness();
+  MatX D = MatX::Zero(3 * num_nodes_, 3 * static_cast<Index>(grips_.size()));
+  for (size_t e = 0; e < grips_.size(); ++e) {
+    const Grip& g = grips_[e];
+    const Mat3 R = data_.link_poses[static_cast<size_t>(g.link)].linear();
+    for (Index k = 0; k < g.nodes.size(); ++k) D.block<3, 3>(3 * g.nodes[k], 3 * static_cast<Index>(e)) = K * R;
+  }
+  return D;
+}
+
+VecX GripCoupling::force_stiffness_derivative(const VecX& x) const {
+  if (!springs_) throw std::logic_error("GripCoupling.force_stiffness_derivative: the springs do not exist yet");
+  return -springs_->stiffness_gradient(x);
+}
+
+void GripCoupling::set_offset(Index grip, const Vec3& offset) {
+  if (grip < 0 || grip >= static_cast<Index>(grips_.size()))
+    throw_out_of_range("GripCoupling.set_offset: grip index ", grip, " outside [0, ", grips_.size(), ")");
+  if (!offset.allFinite()) throw_invalid("GripCoupling.set_offset: the offset of grip '", grips_[static_cast<size_t>(grip)].name, "' is not finite");
+  grips_[static_cast<size_t>(grip)].offset = offset;
+  if (springs_) set_theta(theta_);  // lay the targets out again
+}
+
+void GripCoupling::set_stiffness(double stiffness) {
+  if (!(stiffness > 0.0) || !std::isfinite(stiffness))
+    throw_invalid("GripCoupling: stiffness must be positive and finite (N/m), got ", stiffness);
+  stiffness_ = stiffness;
+  if (springs_) springs_->set_stiffness(stiffness);
 }
 
 }  // namespace pliant

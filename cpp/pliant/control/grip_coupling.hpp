@@ -18,6 +18,11 @@ struct Grip {
   int link = -1;     ///< the gripper frame link
   VecXi nodes;       ///< gripped node indices
   MatX3 local;       ///< l_i: the nodes' rest positions in the gripper frame at theta0 (m)
+  /// o: a rigid offset of the whole grip in the gripper frame (m): the springs hold node i at
+  /// l_i + o, i.e. the object sits that far off where it was recorded (a calibration parameter).
+  Vec3 offset = Vec3::Zero();
+  /// l_i + o, the point of the gripper frame that holds the k-th node.
+  Vec3 held_point(Index k) const { return local.row(k).transpose() + offset; }
 };
 
 /// Couples a robot to the mesh nodes its grippers hold. The springs are one AnchorSprings term
@@ -46,6 +51,17 @@ class GripCoupling {
   MatX force_theta_jacobian() const;
   /// (dF/dtheta)^T lambda for a 3n vector lambda, without forming dF/dtheta: sum_i K J_i^T lambda_i.
   VecX force_theta_jacobian_transpose_times(const VecX& lambda) const;
+  /// dF/do (3n x 3 #grips): rows of gripped node i of grip e, columns 3e..3e+2, are K R_e(theta),
+  /// the gripper frame's rotation; other entries zero. @pre set_theta.
+  MatX force_offset_jacobian() const;
+  /// dF/dK (3n): -(x_i - t_i) at gripped nodes, zero elsewhere. @pre springs() exists.
+  VecX force_stiffness_derivative(const VecX& x) const;
+  /// Set the rigid offset o (m, gripper frame) of grip `grip` (index in grips()); the targets move at once.
+  /// @throws std::out_of_range for a bad index, std::invalid_argument for a non-finite offset.
+  void set_offset(Index grip, const Vec3& offset);
+  /// Change K (N/m), > 0. @throws std::invalid_argument otherwise.
+  void set_stiffness(double stiffness);
+
   /// The current spring targets T_e(theta) l_i of all gripped nodes (k x 3), in springs() order.
   const MatX3& targets() const { return targets_; }
   /// All gripped nodes in springs() order.

@@ -292,6 +292,7 @@ void ShapeScene::check_not_claimed(const char* call) const {
 std::unique_ptr<ShapeScene> ShapeScene::twin() const {
   auto t = std::make_unique<ShapeScene>(robot_, mesh_, material_, gravity_, grips_.stiffness(), theta0_, options_);
   for (const Grip& g : grips_.grips()) t->add_grip(g.name, g.link, g.nodes);
+  for (size_t e = 0; e < grips_.grips().size(); ++e) t->grips_.set_offset(static_cast<Index>(e), grips_.grips()[e].offset);
   if (solved_) t->set_state(theta_, x_);
   return t;
 }
@@ -334,6 +335,135 @@ MatX ShapeScene::finite_difference_sensitivity(double h) {
     tm[k] -= h;
     const VecX xp = solve_at(tp);
     D.col(k) = (xp - solve_at(tm)) / (2 * h);
+  }
+  return D;
+}
+
+SceneParameters ShapeScene::parameters() const {
+  SceneParameters p;
+  p.material = material_;
+  p.grip_stiffness = grips_.stiffness();
+  for (const Grip& g : grips_.grips()) p.grip_offsets.push_back(g.offset);
+  return p;
+}
+
+std::vector<std::string> ShapeScene::parameter_names() const {
+  std::vector<std::string> grip_names;
+  for (const Grip& g : grips_.grips()) grip_names.push_back(g.name);
+  return scene_parameter_names(grip_names);
+}
+
+void ShapeScene::apply_parameters(const SceneParameters& p) {
+  material_ = p.material;
+  grips_.set_stiffness(p.grip_stiffness);
+  for (size_t e = 0; e < p.grip_offsets.size(); ++e) grips_.set_offset(static_cast<Index>(e), p.grip_offsets[e]);
+  if (elastic_) elastic_->set_material(material_);
+  if (gravity_energy_) gravity_energy_->set_density(material_.density);
+}
+
+StaticsSummary ShapeScene::set_parameters(const SceneParameters& next) {
+  next.validate();
+  PLIANT_CHECK_SIZE(static_cast<Index>(next.grip_offsets.size()), static_cast<Index>(grips_.grips().size()),
+                    "ShapeScene.set_parameters: number of grip offsets (one per grip)");
+  if (!solved_) {
+    apply_parameters(next);
+    return solve_reference();
+  }
+  ensure_built();
+  const SceneParameters before = parameters();
+  // the first-order start x + H^-1 dF/dp dp, with the factorization held at the current state
+  VecX predicted;
+  if (solver_->has_exact_factorization() && grips_.theta() == theta_ && solver_->positions() == x_) {
+    const VecX dp = next.to_vector() - before.to_vector();
+    predicted = x_ + solver_->solve_with_hessian(parameter_force_jacobian() * dp).col(0);
+  }
+  apply_parameters(next);
+  StaticsSummary s;
+  if (predicted.size() > 0 && predicted.allFinite() && problem_->is_admissible(predicted, nullptr)) {
+    grips_.set_theta(theta_);
+    s = solver_->solve(as_positions(predicted));
+    ++statics_solves_;
+  }
+  if (!s.converged() && s.status != StaticsStatus::INTERRUPTED) {
+    solver_->set_positions(as_positions(x_));
+    s = solver_->solve();
+    ++statics_solves_;
+  }
+  if (s.converged()) {
+    x_ = solver_->positions();
+  } else {
+    apply_parameters(before);
+    restore_state(theta_, x_);
+  }
+  last_summary_ = s;
+  return s;
+}
+
+MatX ShapeScene::parameter_force_jacobian() {
+  if (!solved_) throw std::logic_error("ShapeScene.parameter_force_jacobian: solve the scene first");
+  ensure_built();
+  const Index n = x_.size();
+  MatX D(n, 4 + 3 * static_cast<Index>(grips_.grips().size()));
+  VecX g_mu = VecX::Zero(n), g_lambda = VecX::Zero(n);
+  elastic_->add_lame_gradients(x_, g_mu, g_lambda);
+  // mu and lambda are both proportional to E
+  const double E = material_.youngs_modulus;
+  D.col(0) = -(material_.mu() / E) * g_mu - (material_.lame_lambda() / E) * g_lambda;
+  D.col(1) = -material_.dmu_dnu() * g_mu - material_.dlambda_dnu() * g_lambda;
+  D.col(2) = -gravity_energy_->density_gradient();
+  D.col(3) = grips_.force_stiffness_derivative(x_);
+  D.rightCols(D.cols() - 4) = grips_.force_offset_jacobian();
+  return D;
+}
+
+MatX ShapeScene::parameter_sensitivity() {
+  if (!solved_) throw std::logic_error("ShapeScene.parameter_sensitivity: solve the scene first");
+  ensure_built();
+  if (!solver_->factorize_exact_hessian())
+    throw std::runtime_error("ShapeScene.parameter_sensitivity: the Hessian at the solution is not positive definite");
+  return solver_->solve_with_hessian(parameter_force_jacobian());
+}
+
+double ShapeScene::parameter_scale(Index k) const {
+  const VecX p = parameters().to_vector();
+  if (k == 0 || k == 3 || (k == 2 && p[2] > 0.0)) return p[k];
+  return 1.0;
+}
+
+MatX ShapeScene::finite_difference_parameter_sensitivity(double h) {
+  if (!solved_) throw std::logic_error("ShapeScene.finite_difference_parameter_sensitivity: solve the scene first");
+  if (!(h > 0.0)) throw_invalid("finite_difference_parameter_sensitivity: h must be positive");
+  ensure_built();
+  const VecX theta = theta_, x = x_;
+  const SceneParameters saved = parameters();
+  // every exit puts the parameters back first, then the state (restore runs in reverse order)
+  const RestoreOnExit restore{*this, theta, x};
+  struct RestoreParameters {
+    ShapeScene& scene;
+    const SceneParameters& p;
+    ~RestoreParameters() { scene.apply_parameters(p); }
+  } restore_parameters{*this, saved};
+  const VecX p0 = saved.to_vector();
+  const Index num_grips = static_cast<Index>(saved.grip_offsets.size());
+  MatX D(x.size(), p0.size());
+  auto solve_at = [&](const VecX& p) {
+    apply_parameters(SceneParameters::from_vector(p, num_grips));
+    solver_->set_positions(as_positions(x));
+    grips_.set_theta(theta);
+    const StaticsSummary s = solver_->solve();
+    ++statics_solves_;
+    if (!s.converged())
+      throw std::runtime_error("finite_difference_parameter_sensitivity: a perturbed statics solve failed: " +
+                               s.brief_report());
+    return VecX(solver_->positions());
+  };
+  for (Index k = 0; k < p0.size(); ++k) {
+    const double step = h * parameter_scale(k);
+    VecX pp = p0, pm = p0;
+    pp[k] += step;
+    pm[k] -= step;
+    const VecX xp = solve_at(pp);
+    D.col(k) = (xp - solve_at(pm)) / (2 * step);
   }
   return D;
 }

@@ -3,6 +3,7 @@
 /// A robot holding an elastic object: statics x(theta), the sensitivity dx/dtheta and the adjoint.
 
 #include <pliant/control/grip_coupling.hpp>
+#include <pliant/control/scene_parameters.hpp>
 #include <pliant/energies/gravity_energy.hpp>
 #include <pliant/energies/neo_hookean_energy.hpp>
 #include <pliant/solvers/stability.hpp>
@@ -105,6 +106,28 @@ class ShapeScene {
   /// state is restored afterwards. The reference the analytic sensitivity is tested against.
   MatX finite_difference_sensitivity(double h = 1e-6);
 
+  /// The model parameters in use: material, grip stiffness K and each grip's rigid offset.
+  SceneParameters parameters() const;
+  /// Change the model parameters and re-solve statics at the current theta, started from the
+  /// first-order prediction x + dx/dp dp when the factorization at the current state is held (one
+  /// back-substitution), else from x; the equilibrium moves with the parameters. On failure the
+  /// previous parameters and state are restored and the summary says why. An unsolved scene is
+  /// solved at theta0. @throws std::invalid_argument for invalid parameters or a wrong number of offsets.
+  StaticsSummary set_parameters(const SceneParameters& parameters);
+  /// Names of the columns of parameter_sensitivity (see scene_parameter_names).
+  std::vector<std::string> parameter_names() const;
+  /// dF/dp (3n x (4 + 3 #grips)) at the current state, F = -dE/dx, p in SceneParameters::to_vector
+  /// order. Analytic: the elastic energy is linear in the Lame parameters (chained through mu(E, nu)
+  /// and lambda(E, nu)), gravity in rho, the springs in K; an offset moves the targets by R_e o.
+  MatX parameter_force_jacobian();
+  /// dx/dp = H^-1 dF/dp (3n x (4 + 3 #grips)): 4 + 3 #grips back-substitutions with the
+  /// factorization Newton holds at the solution (factorizing only if it holds none).
+  MatX parameter_sensitivity();
+  /// Central differences of x(p): parameter k stepped by +-h times its scale (E, rho, K: their
+  /// value, or 1 for rho = 0; nu and the offsets: 1), 2 (4 + 3 #grips) statics solves; the state
+  /// and parameters are restored afterwards. The reference parameter_sensitivity is tested against.
+  MatX finite_difference_parameter_sensitivity(double h = 1e-6);
+
   /// Number of statics solves so far (including failed ones).
   long statics_solves() const { return statics_solves_; }
   const StaticsSummary& last_summary() const { return last_summary_; }
@@ -151,6 +174,10 @@ class ShapeScene {
   /// x + (dx/dtheta)(theta - theta_). @pre the exact factorization at the current state is held.
   VecX first_order_prediction(const VecX& theta) const;
   void restore_state(const VecX& theta, const VecX& x);
+  /// Put the parameters into the material, the energies and the grips; no solve. @pre validated.
+  void apply_parameters(const SceneParameters& parameters);
+  /// The scale of the flat parameter k for finite differences (see finite_difference_parameter_sensitivity).
+  double parameter_scale(Index k) const;
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const TetMesh> mesh_;
   Material material_;

@@ -45,6 +45,14 @@ void AnchorSprings::add_gradient(const VecX& x, VecX& g) const {
     g.segment<3>(3 * nodes_[k]) += stiffness_ * (x.segment<3>(3 * nodes_[k]) - targets_.row(k).transpose());
 }
 
+VecX AnchorSprings::stiffness_gradient(const VecX& x) const {
+  PLIANT_CHECK_SIZE(x.size(), 3 * num_nodes_, "AnchorSprings.stiffness_gradient: size of x");
+  VecX g = VecX::Zero(x.size());
+  for (Index k = 0; k < nodes_.size(); ++k)
+    g.segment<3>(3 * nodes_[k]) += x.segment<3>(3 * nodes_[k]) - targets_.row(k).transpose();
+  return g;
+}
+
 void AnchorSprings::declare_pattern(BlockAssembler& H) const {
   for (Index k = 0; k < nodes_.size(); ++k) H.declare_block(nodes_[k], nodes_[k]);
 }

@@ -29,6 +29,8 @@ class AnchorSprings final : public Energy {
   void set_stiffness(double stiffness);
 
   std::uint64_t hessian_revision() const override { return revision_; }
+  /// d(dE/dx)/dK: x_i - t_k at each anchored node (size 3n, m), the gradient per unit stiffness.
+  VecX stiffness_gradient(const VecX& x) const;
 
   const VecXi& nodes() const { return nodes_; }
   const MatX3& targets() const { return targets_; }

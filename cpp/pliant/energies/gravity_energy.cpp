@@ -7,13 +7,25 @@
 namespace pliant {
 
 GravityEnergy::GravityEnergy(const TetMesh& mesh, double density, const Vec3& gravity)
-    : masses_(VecX::Zero(mesh.num_nodes())), gravity_(gravity) {
-  if (!(density >= 0.0) || !std::isfinite(density))
-    throw_invalid("GravityEnergy: density must be non-negative and finite, got ", density);
+    : volumes_(VecX::Zero(mesh.num_nodes())), gravity_(gravity) {
   if (!gravity.allFinite()) throw_invalid("GravityEnergy: gravity must be finite");
   const auto& T = mesh.tets();
   for (Index e = 0; e < mesh.num_tets(); ++e)
-    for (int a = 0; a < 4; ++a) masses_[T(e, a)] += density * mesh.rest_volumes()[e] / 4.0;
+    for (int a = 0; a < 4; ++a) volumes_[T(e, a)] += mesh.rest_volumes()[e] / 4.0;
+  set_density(density);
+}
+
+void GravityEnergy::set_density(double density) {
+  if (!(density >= 0.0) || !std::isfinite(density))
+    throw_invalid("GravityEnergy: density must be non-negative and finite, got ", density);
+  density_ = density;
+  masses_ = density * volumes_;
+}
+
+VecX GravityEnergy::density_gradient() const {
+  VecX g(3 * volumes_.size());
+  for (Index i = 0; i < volumes_.size(); ++i) g.segment<3>(3 * i) = -volumes_[i] * gravity_;
+  return g;
 }
 
 double GravityEnergy::value(const VecX& x) const {

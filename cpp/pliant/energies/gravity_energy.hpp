@@ -22,13 +22,21 @@ class GravityEnergy final : public Energy {
 
   /// #V nodal masses (kg).
   const VecX& nodal_masses() const { return masses_; }
+  /// #V nodal masses per unit density (m^3): the lumped nodal volumes, m_i = rho v_i.
+  const VecX& nodal_volumes() const { return volumes_; }
+  /// Change rho (kg/m^3), >= 0. The Hessian (zero) is unchanged.
+  void set_density(double density);
+  double density() const { return density_; }
+  /// d(dE/dx)/d rho = -v_i g per node (size 3n, N per kg/m^3): the gradient per unit density.
+  VecX density_gradient() const;
   const Vec3& gravity() const { return gravity_; }
   /// Total weight |g| sum m_i (N).
   double weight() const { return masses_.sum() * gravity_.norm(); }
 
  private:
-  VecX masses_;
+  VecX volumes_, masses_;
   Vec3 gravity_;
+  double density_ = 0.0;
 };
 
 }  // namespace pliant

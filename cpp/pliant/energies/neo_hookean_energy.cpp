@@ -160,6 +160,39 @@ void NeoHookeanEnergy::add_hessian(const VecX& x, BlockAssembler& H, bool projec
   }
 }
 
+void NeoHookeanEnergy::set_material(const Material& material) {
+  material.validate();
+  if (material.youngs_modulus != material_.youngs_modulus || material.poisson_ratio != material_.poisson_ratio)
+    ++revision_;  // the density is not this term's: it leaves the Hessian alone
+  material_ = material;
+  mu_ = material_.mu();
+  lambda_ = material_.lame_lambda();
+}
+
+void NeoHookeanEnergy::add_lame_gradients(const VecX& x, VecX& g_mu, VecX& g_lambda) const {
+  PLIANT_CHECK_SIZE(g_mu.size(), x.size(), "NeoHookeanEnergy.add_lame_gradients: size of g_mu");
+  PLIANT_CHECK_SIZE(g_lambda.size(), x.size(), "NeoHookeanEnergy.add_lame_gradients: size of g_lambda");
+  const auto& T = mesh_->tets();
+  for (Index e = 0; e < mesh_->num_tets(); ++e) {
+    const auto& s = shapes_[static_cast<size_t>(e)];
+    const Mat3 F = deformation_gradient(e, x);
+    const double J = F.determinant();
+    if (!(J > 0.0)) {
+      g_mu.setConstant(std::numeric_limits<double>::quiet_NaN());
+      g_lambda.setConstant(std::numeric_limits<double>::quiet_NaN());
+      return;
+    }
+    // P = mu (F - F^-T) + lambda ln J F^-T: the parts of neo_hookean_stress per unit mu and lambda
+    const Mat3 G = F.inverse().transpose();
+    const Mat3 P_mu = F - G, P_lambda = std::log(J) * G;
+    for (int a = 0; a < 4; ++a) {
+      const Vec3 n = s.volume * s.grad.row(a).transpose();
+      g_mu.segment<3>(3 * T(e, a)) += P_mu * n;
+      g_lambda.segment<3>(3 * T(e, a)) += P_lambda * n;
+    }
+  }
+}
+
 bool NeoHookeanEnergy::is_admissible(const VecX& x, std::string* why) const {
   for (Index e = 0; e < mesh_->num_tets(); ++e) {
     const double J = deformation_gradient(e, x).determinant();

@@ -25,6 +25,14 @@ class NeoHookeanEnergy final : public Energy {
   void bind(const BlockAssembler& H) override;
   /// False, naming the first element, when some element has J <= 0.
   bool is_admissible(const VecX& x, std::string* why) const override;
+  std::uint64_t hessian_revision() const override { return revision_; }
+
+  /// Change the material (the mesh and pattern stay). @throws std::invalid_argument for invalid parameters.
+  void set_material(const Material& material);
+  /// The energy is linear in the Lame parameters, E = mu E_mu(x) + lambda E_lambda(x): adds
+  /// dE_mu/dx to g_mu and dE_lambda/dx to g_lambda (both size 3n, in N/Pa), the derivatives of
+  /// the gradient with respect to mu and lambda. NaN where an element is inverted.
+  void add_lame_gradients(const VecX& x, VecX& g_mu, VecX& g_lambda) const;
 
   /// #T deformation gradient determinants J at x.
   VecX volume_ratios(const VecX& x) const;
@@ -41,6 +49,7 @@ class NeoHookeanEnergy final : public Energy {
   std::shared_ptr<const TetMesh> mesh_;
   Material material_;
   double mu_, lambda_;
+  std::uint64_t revision_ = 0;
   std::vector<TetRestShape> shapes_;
   std::vector<std::array<BlockSlot, 10>> slots_;  // the 10 blocks (p <= q in global order)
   std::vector<std::array<std::array<int, 2>, 10>> slot_nodes_;  // local (p, q) of each block

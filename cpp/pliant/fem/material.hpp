@@ -17,6 +17,13 @@ struct Material {
   double lame_lambda() const {
     return youngs_modulus * poisson_ratio / ((1.0 + poisson_ratio) * (1.0 - 2.0 * poisson_ratio));
   }
+  /// d mu / d nu = -E / (2 (1 + nu)^2) (Pa). (d mu / d E = mu / E: both Lame parameters are linear in E.)
+  double dmu_dnu() const { return -youngs_modulus / (2.0 * (1.0 + poisson_ratio) * (1.0 + poisson_ratio)); }
+  /// d lambda / d nu = E (1 + 2 nu^2) / ((1 + nu)^2 (1 - 2 nu)^2) (Pa).
+  double dlambda_dnu() const {
+    const double d = (1.0 + poisson_ratio) * (1.0 - 2.0 * poisson_ratio);
+    return youngs_modulus * (1.0 + 2.0 * poisson_ratio * poisson_ratio) / (d * d);
+  }
   /// @throws std::invalid_argument naming the bad parameter.
   void validate() const;
 };

@@ -125,6 +125,61 @@ TEST(NeoHookeanEnergy, InvertedElementIsNotAdmissibleAndNamed) {
   EXPECT_TRUE(std::isinf(E.value(x)));
 }
 
+// d(dE/dx)/dp of a term with one parameter p, by central differences of its gradient.
+template <class Term, class Set>
+VecX fd_parameter_gradient(Term& term, Set set, double p, double h, const VecX& x) {
+  set(term, p + h);
+  const VecX gp = testing::energy_gradient(term, x);
+  set(term, p - h);
+  const VecX gm = testing::energy_gradient(term, x);
+  set(term, p);
+  return (gp - gm) / (2 * h);
+}
+
+TEST(NeoHookeanEnergy, LameGradientsAreTheParameterDerivativesOfTheGradient) {
+  auto mesh = small_box();
+  const Material m{50e3, 0.3, 40};
+  NeoHookeanEnergy E(mesh, m);
+  const VecX x = perturbed(flatten(mesh->rest_positions()), 0.002, 4);
+  VecX g_mu = VecX::Zero(x.size()), g_lambda = VecX::Zero(x.size());
+  E.add_lame_gradients(x, g_mu, g_lambda);
+  ASSERT_GT(g_mu.norm(), 0.0);
+  ASSERT_GT(g_lambda.norm(), 0.0);
+  // the energy is linear in (mu, lambda): the parts add up to the gradient
+  EXPECT_LT(testing::relative_error(m.mu() * g_mu + m.lame_lambda() * g_lambda, testing::energy_gradient(E, x)), 1e-12);
+  // and through mu(E, nu), lambda(E, nu): the derivatives in E and nu of the real gradient
+  auto set_E = [&](NeoHookeanEnergy& t, double v) { t.set_material(Material{v, m.poisson_ratio, m.density}); };
+  auto set_nu = [&](NeoHookeanEnergy& t, double v) { t.set_material(Material{m.youngs_modulus, v, m.density}); };
+  const VecX dE = fd_parameter_gradient(E, set_E, m.youngs_modulus, 1e-3 * m.youngs_modulus, x);
+  const VecX dnu = fd_parameter_gradient(E, set_nu, m.poisson_ratio, 1e-5, x);
+  const double dmu_dE = 1.0 / (2.0 * (1.0 + m.poisson_ratio));
+  const double dlambda_dE = m.poisson_ratio / ((1.0 + m.poisson_ratio) * (1.0 - 2.0 * m.poisson_ratio));
+  EXPECT_LT(testing::relative_error(dmu_dE * g_mu + dlambda_dE * g_lambda, dE), 1e-8);
+  EXPECT_LT(testing::relative_error(m.dmu_dnu() * g_mu + m.dlambda_dnu() * g_lambda, dnu), 1e-7);
+  // a new material changes the Hessian's revision; the density alone does not
+  const auto revision = E.hessian_revision();
+  E.set_material(Material{m.youngs_modulus, m.poisson_ratio, 80.0});
+  EXPECT_EQ(E.hessian_revision(), revision);
+  E.set_material(Material{2 * m.youngs_modulus, m.poisson_ratio, 80.0});
+  EXPECT_NE(E.hessian_revision(), revision);
+  EXPECT_THROW(E.set_material(Material{m.youngs_modulus, 0.5, 40}), std::invalid_argument);
+}
+
+TEST(GravityEnergy, DensityGradientIsTheDerivativeOfTheGradient) {
+  auto mesh = small_box();
+  GravityEnergy E(*mesh, 40.0, Vec3(0.5, 0, -9.81));
+  const VecX x = perturbed(flatten(mesh->rest_positions()), 0.002, 3);
+  auto set = [](GravityEnergy& t, double rho) { t.set_density(rho); };
+  const VecX fd = fd_parameter_gradient(E, set, 40.0, 1.0, x);
+  ASSERT_GT(fd.norm(), 0.0);
+  EXPECT_LT(testing::relative_error(E.density_gradient(), fd), 1e-12);
+  EXPECT_NEAR(E.nodal_volumes().sum(), mesh->total_volume(), 1e-18);
+  E.set_density(0.0);  // weightless: the derivative is still the weight per unit density
+  EXPECT_EQ(E.weight(), 0.0);
+  EXPECT_LT(testing::relative_error(E.density_gradient(), fd), 1e-12);
+  EXPECT_THROW(E.set_density(-1.0), std::invalid_argument);
+}
+
 TEST(GravityEnergy, MassesAndDerivatives) {
   auto mesh = small_box();
   GravityEnergy E(*mesh, 40.0, Vec3(0, 0, -9.81));
@@ -154,6 +209,11 @@ TEST(AnchorSprings, DerivativesAndValidation) {
   EXPECT_THROW(AnchorSprings(mesh->num_nodes(), bad, targets.topRows(1), 1.0), std::out_of_range);
   EXPECT_THROW(AnchorSprings(mesh->num_nodes(), nodes, targets.topRows(2), 1.0), std::invalid_argument);
   EXPECT_THROW(AnchorSprings(mesh->num_nodes(), nodes, targets, 0.0), std::invalid_argument);
+  // the gradient per unit stiffness
+  auto set = [](AnchorSprings& t, double K) { t.set_stiffness(K); };
+  const VecX fd = fd_parameter_gradient(E, set, 250.0, 1.0, x);
+  ASSERT_GT(fd.norm(), 0.0);
+  EXPECT_LT(testing::relative_error(E.stiffness_gradient(x), fd), 1e-10);
   MatX3 nan_targets = targets;
   nan_targets(1, 2) = std::nan("");
   EXPECT_THROW(E.set_targets(nan_targets), std::invalid_argument);

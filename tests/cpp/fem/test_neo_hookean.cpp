@@ -29,6 +29,17 @@ TEST(NeoHookean, MaterialConversionMatchesLinearElasticity) {
   EXPECT_THROW((Material{1, 0.3, -1}).validate(), std::invalid_argument);
 }
 
+TEST(NeoHookean, LameDerivativesInPoissonsRatioMatchCentralDifferences) {
+  for (double nu : {-0.3, 0.0, 0.3, 0.45}) {
+    const Material m{50e3, nu, 40.0};
+    const double h = 1e-6;
+    const Material mp{50e3, nu + h, 40.0}, mm{50e3, nu - h, 40.0};
+    EXPECT_NEAR(m.dmu_dnu(), (mp.mu() - mm.mu()) / (2 * h), 1e-6 * std::abs(m.dmu_dnu())) << nu;
+    EXPECT_NEAR(m.dlambda_dnu(), (mp.lame_lambda() - mm.lame_lambda()) / (2 * h), 1e-6 * std::abs(m.dlambda_dnu()))
+        << nu;
+  }
+}
+
 TEST(NeoHookean, RestStateIsStressFree) {
   EXPECT_NEAR(neo_hookean_density(Mat3::Identity(), kMu, kLambda), 0.0, 1e-12);
   EXPECT_LT(neo_hookean_stress(Mat3::Identity(), kMu, kLambda).norm(), 1e-10);
