@@ -342,6 +342,72 @@ def _check_host(host: str, port: int) -> None:
             raise UsageError(f"--host {host!r} ({address[0]}) is not an address of this machine: {err.strerror}") from None
 
 
+def _scene_for(option: str, value: str):
+    """bar, frame or a scene file (.yaml), as ``--scene`` takes them."""
+    from . import scenes
+
+    if value == "bar":
+        return scenes.yumi_bar()
+    if value == "frame":
+        return scenes.yumi_frame()
+    if not value.lower().endswith((".yaml", ".yml")):
+        raise UsageError(f"{option} must be bar, frame or a scene file (.yaml), got {value!r}")
+    if not Path(value).is_file():
+        raise UsageError(f"{option} {value}: no such scene file")
+    return scenes.load_scene(value)
+
+
+def _initial_values(text: str | None) -> dict:
+    """--initial E=40e3,nu=0.3 as a dict."""
+    out = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not sep or not math.isfinite(number):
+            raise UsageError(f"--initial takes NAME=VALUE pairs separated by commas (SI units), got {item.strip()!r}")
+        out[name.strip()] = number
+    return out
+
+
+def cmd_calibrate(args) -> int:
+    import warnings
+
+    from . import calibrate
+
+    if not Path(args.observations).is_file():
+        raise UsageError(f"{args.observations}: no such observation file")
+    out = args.out or f"{Path(args.observations).stem}-fitted.yaml"
+    if not out.lower().endswith((".yaml", ".yml")):
+        raise UsageError(f"--out must name a .yaml scene file, got {out!r}")
+    check_output_file(out, "--out")
+    initial = _initial_values(args.initial)
+    scene = _scene_for("--scene", args.scene)
+    obs = calibrate.read_observations(args.observations, scene)
+    calibrate.parameter_selection(scene.core, args.fit)  # a bad --fit is reported before any work
+    print(f"pliant calibrate: {scene.name}, {obs.count} observations of "
+          f"{len({m for p in obs.poses for m in p.markers})} markers at {len(obs.poses)} poses from "
+          f"{args.observations}; fitting {args.fit}", flush=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", calibrate.CalibrationWarning)
+        result = calibrate.calibrate(scene, obs, fit=args.fit, initial=initial, max_iterations=args.max_iterations)
+    print(result.summary())
+    if args.residuals:
+        for (pose, marker), d, line in zip(result.observation_labels, result.residuals_mm,
+                                           [ln for p in obs.poses for ln in p.lines]):
+            print(f"  line {line:5d}  {pose:>12s} {marker:>10s}  {d:8.3f} mm")
+    for w in caught:
+        print(f"pliant calibrate: warning: {w.message}", file=sys.stderr)
+    with writing("--out", out):
+        calibrate.write_fitted_scene(out, scene, result, source=args.observations)
+    print(f"  wrote             {out} (pliant gui --scene {out}; a sequence's scene: {out})")
+    return EXIT_OK if result.converged else EXIT_FAILED
+
+
 def cmd_bench(args) -> int:
     from . import bench
 
@@ -472,6 +538,25 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--method", default="gauss_newton", help="optimizer: gauss_newton (default), lbfgs or bfgs")
     g.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: run until Ctrl-C)")
     g.set_defaults(func=cmd_gui)
+
+    c = sub.add_parser("calibrate", help="fit material and grip parameters to measured marker positions",
+                       description="Fit the scene's parameters (E, nu, rho, grip stiffness, grip offsets) to "
+                                   "measured marker positions at known joint configurations by Levenberg-Marquardt "
+                                   "on the parameter sensitivities; print the fit, its standard deviations and "
+                                   "residuals, warn about parameters the data cannot determine, and write the "
+                                   "fitted scene as a scene file. The CSV format is in pliant.calibrate and the "
+                                   "README; an example: meshes/observations/bar_three_poses.csv.")
+    c.add_argument("observations", metavar="OBSERVATIONS.csv", help="the observation file")
+    c.add_argument("--scene", default="bar", metavar="bar|frame|FILE",
+                   help="bar (default), frame, or a scene file (YAML): the model to fit")
+    c.add_argument("--fit", default="E", metavar="NAMES",
+                   help="comma-separated: E, nu, rho, grip_stiffness, grip_offset_<grip> (3 components) or "
+                        "grip_offset_<grip>_x (one); default %(default)s")
+    c.add_argument("--initial", metavar="NAME=VALUE,...", help="starting values (SI) instead of the scene's")
+    c.add_argument("--out", metavar="FILE.yaml", help="the fitted scene file (default: OBSERVATIONS-fitted.yaml)")
+    c.add_argument("--max-iterations", type=int, default=50, metavar="N")
+    c.add_argument("--residuals", action="store_true", help="print every observation's residual (mm)")
+    c.set_defaults(func=cmd_calibrate)
 
     b = sub.add_parser("bench", help="run the benchmarks and print the table",
                        description="Benchmarks; numbers go to stdout and, with --csv, to a CSV file.")

@@ -17,6 +17,7 @@ import numpy as np
 from ._core import control as _ctl
 
 ShapeScene = _ctl.ShapeScene
+SceneParameters = _ctl.SceneParameters
 ObjectiveTerm = _ctl.ObjectiveTerm
 NodeTargets = _ctl.NodeTargets
 CenterlineTarget = _ctl.CenterlineTarget
@@ -61,7 +62,7 @@ class Objective(_ctl.Objective):
                 self.remove_term(term)
 
 __all__ = [
-    "ShapeScene", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
+    "ShapeScene", "SceneParameters", "ObjectiveTerm", "NodeTargets", "CenterlineTarget", "JointLimitBarrier", "CollisionBarrier", "ClearanceBarrier",
     "Smoothness", "StabilityBarrier", "UserTerm", "Objective", "Barrier", "OptimizerOptions", "OptimizerMethod", "OptimizerStatus",
     "OptimizationResult", "minimize", "make_options", "METHODS", "Controller", "ControllerFailed", "PathLimits", "JointPath",
     "ControlStatus", "ActiveConstraint", "path_limits", "softest_frequency", "time_to_1_percent", "start_mismatch", "START_TOLERANCE", "DEFAULT_VELOCITY_SCALE", "DEFAULT_RAMP_TIME",

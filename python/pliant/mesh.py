@@ -36,6 +36,8 @@ __all__ = [
     "BAR_WIDTH",
     "DEFAULT_BAR_FILE",
     "DEFAULT_FRAME_FILE",
+    "closest_points_on_triangles",
+    "nearest_surface_point",
 ]
 
 #: The paper's foam bar: 320 mm long (x), 30 x 30 mm section.
@@ -179,3 +181,55 @@ def default_frame() -> TetMesh:
     """The shipped 330 mm square frame (30 mm bars, 15 mm thick) in the x-y plane: its opposite
     bars' centre lines are 0.30 m apart, the grasp distance of YuMi's reference pose."""
     return load_mesh(mesh_path(DEFAULT_FRAME_FILE))
+
+
+def closest_points_on_triangles(p, a, b, c) -> np.ndarray:
+    """Closest points of triangles (a, b, c) to p (broadcast over leading axes); Ericson's
+    region tests, vectorised."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("...j,...j", ab, ap), np.einsum("...j,...j", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("...j,...j", ab, bp), np.einsum("...j,...j", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("...j,...j", ab, cp), np.einsum("...j,...j", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + v[..., None] * ab + w[..., None] * ac  # interior
+        # edge bc
+        wbc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        out = np.where(m[..., None], b + np.nan_to_num(wbc)[..., None] * (c - b), out)
+        # edge ac
+        wac = d2 / (d2 - d6)
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        out = np.where(m[..., None], a + np.nan_to_num(wac)[..., None] * ac, out)
+        # edge ab
+        vab = d1 / (d1 - d3)
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        out = np.where(m[..., None], a + np.nan_to_num(vab)[..., None] * ab, out)
+    # vertex regions
+    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    return out
+
+def nearest_surface_point(mesh: TetMesh, point) -> tuple[np.ndarray, np.ndarray]:
+    """The point of the mesh's rest boundary nearest to ``point`` (m), as the three nodes of its
+    boundary triangle and barycentric weights on them (non-negative, summing to 1)."""
+    p = np.asarray(point, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"nearest_surface_point: point must be 3 finite coordinates (m), got {point!r}")
+    faces = np.asarray(mesh.boundary_faces(), dtype=np.int64)
+    X = mesh.rest_positions
+    a, b, c = X[faces[:, 0]], X[faces[:, 1]], X[faces[:, 2]]
+    q = closest_points_on_triangles(p[None, :], a, b, c)
+    k = int(np.argmin(np.linalg.norm(q - p, axis=1)))
+    # weights of q in its triangle: solve q - a = v (b - a) + w (c - a) in the triangle's plane
+    e1, e2, d = b[k] - a[k], c[k] - a[k], q[k] - a[k]
+    G = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+    v, w = np.linalg.solve(G, [e1 @ d, e2 @ d])
+    weights = np.clip([1.0 - v - w, v, w], 0.0, 1.0)
+    return faces[k].copy(), weights / weights.sum()

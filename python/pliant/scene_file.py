@@ -23,6 +23,8 @@ Format (SI units; paths relative to the file; all keys but ``object`` and ``grip
         link: gripper_r_grasp
         sphere: {center: [0, 0, 0], radius: 0.025}
         # or nodes: [0, 1, 2]     (node indices of the mesh)
+        # offset: [0, 0.002, 0]   (optional, m, link frame: the object is held that far off
+        #                          where the region was recorded; what pliant calibrate fits)
     stiffness: 2000              # grip springs (N/m); default scaled with E and the object's weight
     gravity: [0, 0, -9.81]
 
@@ -61,7 +63,7 @@ ROBOT_KEYS = {"urdf", "collision_spheres"}
 OBJECT_KEYS = {"mesh", "placement", "material"}
 PLACEMENT_KEYS = {"position", "rotation_deg"}
 MATERIAL_KEYS = {"youngs_modulus", "poisson_ratio", "density"}
-GRIP_KEYS = {"link", "box", "sphere", "nodes"}
+GRIP_KEYS = {"link", "box", "sphere", "nodes", "offset"}
 
 
 def _rotation_xyz(degrees) -> np.ndarray:
@@ -175,7 +177,8 @@ def _grip_specs(path, top, robot) -> list:
                 region = ("box", center, size)
             else:
                 region = ("sphere", center, _number(path, r["radius"][1], f"grip {name!r}: radius", positive=True))
-        specs.append((name, knode, link, kind, region))
+        offset = _point(path, g["offset"][1], f"grip {name!r}: offset") if "offset" in g else np.zeros(3)
+        specs.append((name, knode, link, kind, region, offset))
     return specs
 
 
@@ -219,7 +222,7 @@ def _grip_nodes(path, specs, robot, theta0, mesh) -> list:
     X = mesh.rest_positions
     poses = robot.forward_kinematics(theta0)
     out, owner = [], {}
-    for name, knode, link, kind, region in specs:
+    for name, knode, link, kind, region, _ in specs:
         if kind == "nodes":
             bad = region[region >= mesh.num_nodes]
             if bad.size:
@@ -262,6 +265,8 @@ class SceneDescription:
     stiffness: float | None       #: grip stiffness (N/m); None for the default
     axis: np.ndarray | None = None  #: the grasp line, for an object placed between the grippers
     info: dict = field(default_factory=dict)
+    #: each grip's rigid offset (3,) in its link's frame (m), in ``grips`` order
+    grip_offsets: list = field(default_factory=list)
 
 
 def read_scene_file(path) -> SceneDescription:
@@ -291,4 +296,5 @@ def read_scene_file(path) -> SceneDescription:
         # placed along the grasp line: centre-line targets along it, a station every 12 mm or so
         length = float(np.ptp(mesh.rest_positions @ axis))
         info.update(length=length, stations=max(3, int(round(length / 0.012)) + 1))
-    return SceneDescription(path, name, robot, theta0, mesh, material, grips, gravity, stiffness, axis, info)
+    offsets = [spec[5] for spec in specs]
+    return SceneDescription(path, name, robot, theta0, mesh, material, grips, gravity, stiffness, axis, info, offsets)

@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import control, export, robots
-from .mesh import TetMesh, default_bar, load_mesh, make_square_frame, place_mesh
+from .data import mesh_path
+from .mesh import (DEFAULT_BAR_FILE, DEFAULT_FRAME_FILE, TetMesh, default_bar, load_mesh, make_square_frame,
+                   place_mesh)
 from .statics import (ElasticBody, Material, StaticsOptions, STANDARD_GRAVITY, object_weight,
                       weight_floor_stiffness)
 
@@ -145,6 +147,14 @@ class Scene:
         """dx/dtheta (3n, nq) at the current state."""
         return self.core.sensitivity()
 
+    def set_parameters(self, parameters: control.SceneParameters):
+        """Change the model parameters (material, grip stiffness, grip offsets) and re-solve at the
+        current theta; returns the StaticsSummary (a failure keeps the previous parameters and
+        state). :attr:`material` follows."""
+        summary = self.core.set_parameters(parameters)
+        self.material = self.core.parameters.material
+        return summary
+
     # --- objectives ---------------------------------------------------------------------------
     def node_targets(self, nodes, targets, weight: float = 1.0) -> control.NodeTargets:
         return control.NodeTargets(self.mesh.num_nodes, np.asarray(nodes, dtype=np.int64).reshape(-1),
@@ -265,7 +275,8 @@ def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, opt
     up /= np.linalg.norm(up)
     R = np.column_stack([axis, np.cross(up, axis), up])
     centre_local = np.array([(lo + hi) / 2, 0.0, 0.0])
-    mesh = place_mesh(mesh_local, R, (pl + pr) / 2 - R @ centre_local)
+    translation = (pl + pr) / 2 - R @ centre_local
+    mesh = place_mesh(mesh_local, R, translation)
     s = (mesh.rest_positions - (pl + pr) / 2) @ axis  # rest coordinate along the bar
     left_nodes = np.flatnonzero(s <= -length / 2 + grip_length + 1e-9)
     right_nodes = np.flatnonzero(s >= length / 2 - grip_length - 1e-9)
@@ -279,7 +290,8 @@ def _bar_scene(robot, mesh_local, material, gravity, grip_length, stiffness, opt
     core.add_grip("right", robot.link_index(grasp["right"]), right_nodes)
     layers = len(np.unique(np.round(mesh_local.rest_positions[:, 0], 9)))
     scene = Scene(robot, mesh, material, np.asarray(gravity, dtype=np.float64), core, name, axis,
-                  {"stations": layers, "grip_length": grip_length, "length": length})
+                  {"stations": layers, "grip_length": grip_length, "length": length,
+                   "placement": (R, translation)})
     summary = core.solve_reference()
     if not summary.converged:
         raise RuntimeError(f"{name}: statics at theta0 failed: {summary.brief_report()}")
@@ -294,8 +306,11 @@ def yumi_bar(mesh: TetMesh | str | None = None, material: Material | None = None
     mesh along its local x (a TetMesh or a file), default the shipped 1458-tet bar."""
     robot = robots.yumi()
     m = default_bar() if mesh is None else (load_mesh(mesh) if isinstance(mesh, str) else mesh)
-    return _bar_scene(robot, m, material if material is not None else Material(), gravity, grip_length, stiffness,
-                      statics, "yumi_bar")
+    scene = _bar_scene(robot, m, material if material is not None else Material(), gravity, grip_length, stiffness,
+                       statics, "yumi_bar")
+    if mesh is None or isinstance(mesh, str):
+        scene.info["mesh_file"] = str(mesh_path(DEFAULT_BAR_FILE) if mesh is None else mesh)
+    return scene
 
 
 def robot_bar(robot: robots.Robot, grasp_links, theta0=None, mesh: TetMesh | str | None = None,
@@ -355,7 +370,8 @@ def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiff
                               statics if statics is not None else StaticsOptions())
     core.add_grip("left", robot.link_index(robot.GRASP_LINKS["left"]), left_nodes)
     core.add_grip("right", robot.link_index(robot.GRASP_LINKS["right"]), right_nodes)
-    scene = Scene(robot, mesh, mat, np.asarray(gravity, dtype=np.float64), core, "yumi_frame", None, {})
+    scene = Scene(robot, mesh, mat, np.asarray(gravity, dtype=np.float64), core, "yumi_frame", None,
+                  {"mesh_file": str(mesh_path(DEFAULT_FRAME_FILE)), "placement": (R, (pl + pr) / 2)})
     summary = core.solve_reference()
     if not summary.converged:
         raise RuntimeError(f"yumi_frame: statics at theta0 failed: {summary.brief_report()}")
@@ -376,7 +392,9 @@ def load_scene(path, statics: StaticsOptions | None = None) -> Scene:
     for name, link, nodes in d.grips:
         core.add_grip(name, d.robot.link_index(link), nodes)
     scene = Scene(d.robot, d.mesh, d.material, d.gravity, core, d.name, d.axis, d.info)
-    summary = core.solve_reference()
+    parameters = core.parameters
+    parameters.grip_offsets = [np.asarray(o, dtype=np.float64) for o in d.grip_offsets]
+    summary = core.set_parameters(parameters)  # an unsolved scene: set, then solved at theta0
     if not summary.converged:
         raise RuntimeError(f"{d.path}: statics at theta0 failed: {summary.brief_report()} (do the grips hold it?)")
     return scene

@@ -30,6 +30,8 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
+from .mesh import closest_points_on_triangles
+
 __all__ = [
     "SphereFit",
     "LinkSphereFit",
@@ -130,7 +132,7 @@ class TriangleSurface:
 
     def _closest(self, P, idx):
         a, b, c = self.a[idx], self.b[idx], self.c[idx]
-        q = _closest_point_on_triangles(P[:, None, :], a, b, c)
+        q = closest_points_on_triangles(P[:, None, :], a, b, c)
         diff = P[:, None, :] - q
         d = np.linalg.norm(diff, axis=2)
         best = d.min(axis=1)
@@ -141,40 +143,6 @@ class TriangleSurface:
         pick = np.argmax(np.where(tie, np.abs(height), -1.0), axis=1)
         outside = height[np.arange(len(P)), pick] > 0.0
         return best, outside
-
-
-def _closest_point_on_triangles(p, a, b, c):
-    """Closest points of triangles (a, b, c) to p (broadcast over leading axes); Ericson's
-    region tests, vectorised."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = np.einsum("...j,...j", ab, ap), np.einsum("...j,...j", ac, ap)
-    bp = p - b
-    d3, d4 = np.einsum("...j,...j", ab, bp), np.einsum("...j,...j", ac, bp)
-    cp = p - c
-    d5, d6 = np.einsum("...j,...j", ab, cp), np.einsum("...j,...j", ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + v[..., None] * ab + w[..., None] * ac  # interior
-        # edge bc
-        wbc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-        out = np.where(m[..., None], b + np.nan_to_num(wbc)[..., None] * (c - b), out)
-        # edge ac
-        wac = d2 / (d2 - d6)
-        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        out = np.where(m[..., None], a + np.nan_to_num(wac)[..., None] * ac, out)
-        # edge ab
-        vab = d1 / (d1 - d3)
-        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out = np.where(m[..., None], a + np.nan_to_num(vab)[..., None] * ab, out)
-    # vertex regions
-    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
-    return out
 
 
 @dataclass
