@@ -39,7 +39,7 @@ COLUMNS = [
 
 
 def add_arguments(p) -> None:
-    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics", "control", "interactive", "stream"],
+    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics", "control", "interactive", "calibrate", "stream"],
                    help="which benchmarks to run (default: all)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds of streaming for the stream suite (default 60, 5 with --quick)")
@@ -291,7 +291,7 @@ def main(args) -> int:
         from .stream import benchmark as stream_benchmark
 
         return stream_benchmark.main(args)
-    suites = ["statics", "kinematics", "control", "interactive"] if args.suite == "all" else [args.suite]
+    suites = ["statics", "kinematics", "control", "interactive", "calibrate"] if args.suite == "all" else [args.suite]
     for suite in suites:
         if suite == "statics":
             sizes = STATICS_SIZES[:-1] if args.quick else STATICS_SIZES
@@ -300,6 +300,13 @@ def main(args) -> int:
         elif suite == "kinematics":
             print("pliant bench kinematics (median microseconds per call)", flush=True)
             rows, columns = run_kinematics(1 if args.quick else 5), KINEMATICS_COLUMNS
+        elif suite == "calibrate":
+            from . import bench_calibrate
+
+            repeats = 1 if args.quick else args.repeats
+            print(f"pliant bench calibrate (fit E, nu, rho and a grip offset to 20 markers at 3 poses on the default "
+                  f"bar; median of {repeats}, see pliant.bench_calibrate)", flush=True)
+            rows, columns = bench_calibrate.run(repeats), bench_calibrate.COLUMNS
         elif suite == "interactive":
             from . import bench_interactive
 

@@ -307,3 +307,18 @@ def test_scene_file_offsets_are_read_and_checked(tmp_path):
     shifted.write_text(text[:last] + "offset: [0.0, 0.0, 0.003]" + text[last + len("offset: [0.0, 0.0, 0.0]"):])
     s = scenes.load_scene(shifted)
     assert np.allclose(s.core.parameters.grip_offsets[1], [0, 0, 0.003])
+
+
+def test_bench_calibrate_quick_writes_its_table(tmp_path):
+    csv = tmp_path / "bench.csv"
+    p = run_cli("bench", "calibrate", "--quick", "--csv", csv)
+    assert p.returncode == 0, p.stderr
+    lines = csv.read_text().strip().splitlines()
+    assert lines[0].startswith("suite,case,noise_mm,wall_ms,cpu_ms,iterations")
+    assert len(lines) == 5  # two cases, with and without noise
+    import csv as csv_module
+
+    rows = list(csv_module.DictReader(lines))
+    # without noise every case recovers E (the E-with-rho case through the grips' compliance)
+    assert all(abs(float(r["E_err_pct"])) < 0.5 for r in rows if float(r["noise_mm"]) == 0)
+    assert [r["unidentifiable"] for r in rows] == ["youngs_modulus density", "-"] * 2
