@@ -80,6 +80,10 @@ def lines(*points):
 # per notebook, per figure shown, per axes: what must be drawn there. Scatter and bar counts are
 # exact; a curve's point count is exact where the notebook fixes it, else at least 2.
 EXPECTED = {
+    "calibration.ipynb": [
+        # rms residual per iteration; each of the 60 observations' residual before and after
+        [lines(None), {"lines": [], "scatters": [60, 60]}],
+    ],
     "custom_objective.ipynb": [
         [lines(None, None)],  # objective per iteration, L-BFGS and Gauss-Newton
         # start, two results, their centroid heights, the start's, the node target
