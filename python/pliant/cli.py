@@ -272,10 +272,7 @@ def cmd_gui(args) -> int:
     if args.urdf is None and (args.grasp_links or args.spheres or args.theta0):
         raise UsageError("--grasp-links, --spheres and --theta0 go with --urdf")
     if args.scene not in ("bar", "frame"):
-        if not args.scene.lower().endswith((".yaml", ".yml")):
-            raise UsageError(f"--scene must be bar, frame or a scene file (.yaml), got {args.scene!r}")
-        if not Path(args.scene).is_file():
-            raise UsageError(f"--scene {args.scene}: no such scene file")
+        _check_scene_file("--scene", args.scene)
         if args.urdf is not None or args.mesh:
             raise UsageError("a scene file names its robot and mesh: --urdf and --mesh go with --scene bar")
         scene = scenes.load_scene(args.scene)
@@ -342,6 +339,14 @@ def _check_host(host: str, port: int) -> None:
             raise UsageError(f"--host {host!r} ({address[0]}) is not an address of this machine: {err.strerror}") from None
 
 
+def _check_scene_file(option: str, value: str) -> None:
+    """A --scene that is not bar or frame must name an existing scene file (.yaml)."""
+    if not value.lower().endswith((".yaml", ".yml")):
+        raise UsageError(f"{option} must be bar, frame or a scene file (.yaml), got {value!r}")
+    if not Path(value).is_file():
+        raise UsageError(f"{option} {value}: no such scene file")
+
+
 def _scene_for(option: str, value: str):
     """bar, frame or a scene file (.yaml), as ``--scene`` takes them."""
     from . import scenes
@@ -350,10 +355,7 @@ def _scene_for(option: str, value: str):
         return scenes.yumi_bar()
     if value == "frame":
         return scenes.yumi_frame()
-    if not value.lower().endswith((".yaml", ".yml")):
-        raise UsageError(f"{option} must be bar, frame or a scene file (.yaml), got {value!r}")
-    if not Path(value).is_file():
-        raise UsageError(f"{option} {value}: no such scene file")
+    _check_scene_file(option, value)
     return scenes.load_scene(value)
 
 

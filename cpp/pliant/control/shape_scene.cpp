@@ -12,6 +12,22 @@ namespace {
 // Chord steps per continuation piece (see StaticsOptions::chord_steps).
 constexpr int kFollowChordSteps = 10;
 
+// Central differences of y(p): column k is (y(p + s_k e_k) - y(p - s_k e_k)) / 2 s_k.
+template <class Function>
+MatX central_differences(const VecX& p, const VecX& steps, const Function& y) {
+  MatX D;
+  for (Index k = 0; k < p.size(); ++k) {
+    VecX plus = p, minus = p;
+    plus[k] += steps[k];
+    minus[k] -= steps[k];
+    const VecX yp = y(plus);
+    const VecX ym = y(minus);
+    if (k == 0) D.resize(yp.size(), p.size());
+    D.col(k) = (yp - ym) / (2 * steps[k]);
+  }
+  return D;
+}
+
 template <typename T>
 std::shared_ptr<T> non_null(std::shared_ptr<T> p, const char* what) {
   if (!p) throw_invalid("ShapeScene: ", what, " is null");
@@ -319,24 +335,9 @@ MatX ShapeScene::finite_difference_sensitivity(double h) {
   const VecX theta = theta_, x = x_;
   // every exit, normal or by exception, puts the scene and its solver back at (theta, x)
   const RestoreOnExit restore{*this, theta, x};
-  MatX D(x.size(), theta.size());
-  auto solve_at = [&](const VecX& t) {
-    solver_->set_positions(as_positions(x));
-    grips_.set_theta(t);
-    const StaticsSummary s = solver_->solve();
-    ++statics_solves_;
-    if (!s.converged())
-      throw std::runtime_error("finite_difference_sensitivity: a perturbed statics solve failed: " + s.brief_report());
-    return VecX(solver_->positions());
-  };
-  for (Index k = 0; k < theta.size(); ++k) {
-    VecX tp = theta, tm = theta;
-    tp[k] += h;
-    tm[k] -= h;
-    const VecX xp = solve_at(tp);
-    D.col(k) = (xp - solve_at(tm)) / (2 * h);
-  }
-  return D;
+  return central_differences(theta, VecX::Constant(theta.size(), h), [&](const VecX& t) {
+    return solve_perturbed(t, x, "finite_difference_sensitivity");
+  });
 }
 
 SceneParameters ShapeScene::parameters() const {
@@ -445,27 +446,21 @@ MatX ShapeScene::finite_difference_parameter_sensitivity(double h) {
   } restore_parameters{*this, saved};
   const VecX p0 = saved.to_vector();
   const Index num_grips = static_cast<Index>(saved.grip_offsets.size());
-  MatX D(x.size(), p0.size());
-  auto solve_at = [&](const VecX& p) {
+  VecX steps(p0.size());
+  for (Index k = 0; k < p0.size(); ++k) steps[k] = h * parameter_scale(k);
+  return central_differences(p0, steps, [&](const VecX& p) {
     apply_parameters(SceneParameters::from_vector(p, num_grips));
-    solver_->set_positions(as_positions(x));
-    grips_.set_theta(theta);
-    const StaticsSummary s = solver_->solve();
-    ++statics_solves_;
-    if (!s.converged())
-      throw std::runtime_error("finite_difference_parameter_sensitivity: a perturbed statics solve failed: " +
-                               s.brief_report());
-    return VecX(solver_->positions());
-  };
-  for (Index k = 0; k < p0.size(); ++k) {
-    const double step = h * parameter_scale(k);
-    VecX pp = p0, pm = p0;
-    pp[k] += step;
-    pm[k] -= step;
-    const VecX xp = solve_at(pp);
-    D.col(k) = (xp - solve_at(pm)) / (2 * step);
-  }
-  return D;
+    return solve_perturbed(theta, x, "finite_difference_parameter_sensitivity");
+  });
+}
+
+VecX ShapeScene::solve_perturbed(const VecX& theta, const VecX& start, const char* who) {
+  solver_->set_positions(as_positions(start));
+  grips_.set_theta(theta);
+  const StaticsSummary s = solver_->solve();
+  ++statics_solves_;
+  if (!s.converged()) throw std::runtime_error(std::string(who) + ": a perturbed statics solve failed: " + s.brief_report());
+  return solver_->positions();
 }
 
 }  // namespace pliant

@@ -176,6 +176,9 @@ class ShapeScene {
   void restore_state(const VecX& theta, const VecX& x);
   /// Put the parameters into the material, the energies and the grips; no solve. @pre validated.
   void apply_parameters(const SceneParameters& parameters);
+  /// Newton from `start` at `theta` with the current parameters, for finite differences; the
+  /// scene's state is not updated. @throws std::runtime_error naming `who` when it fails.
+  VecX solve_perturbed(const VecX& theta, const VecX& start, const char* who);
   /// The scale of the flat parameter k for finite differences (see finite_difference_parameter_sensitivity).
   double parameter_scale(Index k) const;
   std::shared_ptr<const RobotModel> robot_;
