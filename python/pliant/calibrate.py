@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .control import SceneParameters
 from .mesh import nearest_surface_point
 
 __all__ = ["MarkerBinding", "PoseObservations", "Observations", "ObservationFileError", "CalibrationResult",
@@ -317,7 +318,8 @@ def _as_tet_coordinates(sorted_tets, tets, binding: MarkerBinding):
     raise ValueError(f"no element holds all of the marker's nodes {sorted(need)}")
 
 
-def synthetic_observations(scene, thetas, markers: list[MarkerBinding], truth=None, noise: float = 0.0,
+def synthetic_observations(scene, thetas, markers: list[MarkerBinding], truth: SceneParameters | None = None,
+                           noise: float = 0.0,
                            seed: int = 0, pose_names=None) -> Observations:
     """What markers would measure on the object pliant predicts with the parameters ``truth`` (a
     SceneParameters; default the scene's own) at each configuration of ``thetas``, plus Gaussian
@@ -459,7 +461,7 @@ class _Transform:
 class CalibrationResult:
     """A fit's outcome (SI units; residuals also in mm)."""
 
-    parameters: object              #: the fitted SceneParameters (all of them, fitted or kept)
+    parameters: SceneParameters     #: all the scene's parameters, fitted or kept
     names: list                     #: the fitted parameters' names
     values: dict                    #: name -> fitted value
     initial: dict                   #: name -> starting value
