@@ -362,13 +362,17 @@ def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiff
     return scene
 
 
-def load_scene(path, statics: StaticsOptions | None = None) -> Scene:
+def load_scene(path, statics: StaticsOptions | None = None, material: Material | None = None) -> Scene:
     """The scene a scene file describes (any object, any robot; format in :mod:`pliant.scene_file`),
-    solved at its theta0. Raises SceneFileError (a ValueError naming the file and line) for a bad
-    file, RuntimeError when statics at theta0 fails."""
+    solved at its theta0; ``material`` replaces the file's. Raises SceneFileError (a ValueError
+    naming the file and line) for a bad file, RuntimeError when statics at theta0 fails."""
+    import dataclasses
+
     from .scene_file import read_scene_file
 
     d = read_scene_file(path)
+    if material is not None:
+        d = dataclasses.replace(d, material=material)
     held = sum(len(nodes) for _, _, nodes in d.grips)
     K = d.stiffness if d.stiffness is not None else grip_stiffness(d.mesh, d.material, d.gravity, held)
     core = control.ShapeScene(d.robot.model, d.mesh, d.material, d.gravity, K, d.theta0,

@@ -284,25 +284,51 @@ class SequenceResult:
         return float(np.max(np.abs(v) / self.path_limits.max_velocity))
 
 
-def _build_scene(seq: Sequence):
+def build_scene(spec, material=None, mesh=None):
+    """The scene a sequence's ``scene`` value names (``Sequence.scene``), solved at theta0, with
+    the object's material (a :class:`pliant.statics.Material`) and, for the bar scenes, its mesh
+    (a TetMesh) replaced when given. A mesh for another scene is a ValueError."""
     from . import scenes
     from .mesh import load_mesh
 
-    if seq.scene == "yumi_frame":
-        return scenes.yumi_frame()
-    if isinstance(seq.scene, dict) and "scene_file" in seq.scene:
-        return scenes.load_scene(seq.scene["scene_file"])
-    if isinstance(seq.scene, dict):
-        mesh = load_mesh(seq.scene["bar_mesh"]) if "bar_mesh" in seq.scene else None
-        if "urdf" not in seq.scene:
-            return scenes.yumi_bar(mesh=mesh)
+    is_bar = spec in ("yumi_bar", None) or (isinstance(spec, dict) and "scene_file" not in spec)
+    if mesh is not None and not is_bar:
+        raise ValueError(f"a mesh replaces the bar of a bar scene; scene {spec!r} names its own object")
+    if spec == "yumi_frame":
+        return scenes.yumi_frame(material=material)
+    if isinstance(spec, dict) and "scene_file" in spec:
+        return scenes.load_scene(spec["scene_file"], material=material)
+    if isinstance(spec, dict):
+        if mesh is None and "bar_mesh" in spec:
+            mesh = load_mesh(spec["bar_mesh"])
+        if "urdf" not in spec:
+            return scenes.yumi_bar(mesh=mesh, material=material)
         from .robots import Robot
 
-        robot = Robot.from_urdf(seq.scene["urdf"], seq.scene.get("collision_spheres"))
-        reference = seq.scene.get("reference")
-        return scenes.robot_bar(robot, seq.scene["grasp_links"], None if reference is None else np.array(reference),
-                                mesh=mesh, name=Path(seq.scene["urdf"]).stem + "_bar")
-    return scenes.yumi_bar()
+        robot = Robot.from_urdf(spec["urdf"], spec.get("collision_spheres"))
+        reference = spec.get("reference")
+        return scenes.robot_bar(robot, spec["grasp_links"], None if reference is None else np.array(reference),
+                                mesh=mesh, material=material, name=Path(spec["urdf"]).stem + "_bar")
+    return scenes.yumi_bar(mesh=mesh, material=material)
+
+
+def resolve_targets(seq: Sequence, mesh) -> list:
+    """Per step, its targets as (node, target or None, offset or None): a node given by index is
+    checked against the mesh, one given by a rest point is the node nearest it."""
+    rest = mesh.rest_positions
+    out = []
+    for s in seq.steps:
+        resolved = []
+        for who, tgt, off, line in s.targets:
+            if isinstance(who, int):
+                if who >= mesh.num_nodes:
+                    raise SequenceError(f"{seq.path}:{line}: node {who} outside [0, {mesh.num_nodes})")
+                node = who
+            else:
+                node = int(np.argmin(np.linalg.norm(rest - who, axis=1)))
+            resolved.append((node, tgt, off))
+        out.append(resolved)
+    return out
 
 
 def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None, stream: str | None = None) -> SequenceResult:
@@ -317,7 +343,7 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    scene = _build_scene(seq)
+    scene = build_scene(seq.scene)
     if stream is not None and scene.robot.nq != 14:
         raise SequenceError(f"{seq.path}: streaming sends YuMi's 14 joints; this scene's robot has {scene.robot.nq}")
     uses_centerline = any(s.centerline is not None for s in seq.steps)
@@ -329,18 +355,7 @@ def run_sequence(seq: Sequence, out_dir, time_scale: float = 1.0, progress=None,
     method = opts.pop("method", "gauss_newton")
     # the published path is limited in the session's time, however fast the script runs
     ctl = control.Controller(scene, method=method, centerline=uses_centerline, clock_rate=1.0 / time_scale, **opts)
-    rest = scene.mesh.rest_positions
-    # resolve nodes: an index, or the node nearest to a rest point
-    for s in seq.steps:
-        resolved = []
-        for who, tgt, off, line in s.targets:
-            if isinstance(who, int):
-                if who >= scene.mesh.num_nodes:
-                    raise SequenceError(f"{seq.path}:{line}: node {who} outside [0, {scene.mesh.num_nodes})")
-                node = who
-            else:
-                node = int(np.argmin(np.linalg.norm(rest - who, axis=1)))
-            resolved.append((node, tgt, off))
+    for s, resolved in zip(seq.steps, resolve_targets(seq, scene.mesh)):
         s.targets = resolved
     times, thetas, errors, editing, statuses, margins, snaps = [], [], [], [], [], [], []
     pending = list(seq.steps)

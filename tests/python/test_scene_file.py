@@ -139,9 +139,9 @@ def test_a_sequence_names_a_scene_file(folder):
     seq_text = "scene: scene.yaml\nsteps:\n  - at: 0.0\n    targets:\n      - {near: [0.45, 0.0, 0.35], offset: [0, 0, 0.01]}\n"
     seq = pliant.sequence.load_sequence(write(folder, seq_text, "seq.yaml"))
     assert seq.scene == {"scene_file": str(folder / "scene.yaml")}
-    from pliant.sequence import _build_scene
+    from pliant.sequence import build_scene
 
-    assert _build_scene(seq).name == "bar_from_file"
+    assert build_scene(seq.scene).name == "bar_from_file"
     with pytest.raises(pliant.sequence.SequenceError, match=r"seq2.yaml:1: scene file .*nope.yaml' does not exist"):
         pliant.sequence.load_sequence(write(folder, seq_text.replace("scene.yaml", "nope.yaml"), "seq2.yaml"))
     write(folder, BAR.replace("gripper_r_grasp", "gripper_x"), "bad.yaml")

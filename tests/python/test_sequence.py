@@ -70,7 +70,7 @@ def urdf_scene(extra=""):
 
 def test_a_scene_from_a_urdf_file(tmp_path):
     seq = sequence.load_sequence(write(tmp_path, urdf_scene()))
-    scene = sequence._build_scene(seq)
+    scene = sequence.build_scene(seq.scene)
     builtin = pliant.scenes.yumi_bar()  # the same robot, bar and pose given as files
     np.testing.assert_allclose(scene.positions, builtin.positions, atol=1e-9)
     assert scene.robot.collision is None and scene.name == "yumi_bar"  # named after the URDF file
@@ -78,7 +78,7 @@ def test_a_scene_from_a_urdf_file(tmp_path):
     assert (tmp_path / "out" / "joints.csv").is_file() and np.isfinite(res.final_error)
     spheres = YUMI_URDF.parent / "yumi_collision_spheres.txt"
     seq = sequence.load_sequence(write(tmp_path, urdf_scene(f"  collision_spheres: {spheres}\n")))
-    assert sequence._build_scene(seq).robot.collision is not None
+    assert sequence.build_scene(seq.scene).robot.collision is not None
 
 
 @pytest.mark.parametrize("edit, line, fragment", [
