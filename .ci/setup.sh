@@ -34,7 +34,8 @@ VPY=.venv/bin/python
 
 # Python packages: build tools (the editable build runs without isolation) and test tools
 REQS=(pip "scikit-build-core>=0.10" "nanobind>=2.0" ninja "cmake>=3.18" "numpy>=1.24" "scipy>=1.10" "pytest>=7"
-  "pytest-timeout>=2.1" "gmsh>=4.11" matplotlib nbclient nbformat ipykernel pyyaml "viser>=1.1" "playwright>=1.40" "mypy>=1.8" build)
+  "pytest-timeout>=2.1" "gmsh>=4.11" matplotlib nbclient nbformat ipykernel pyyaml "viser>=1.1" "playwright>=1.40" "mypy>=1.8" build
+  "dask[distributed]>=2023.1" "pyarrow>=12")
 stamp=.venv/.pliant-reqs
 want="$(printf '%s\n' "${REQS[@]}")"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
