@@ -257,6 +257,73 @@ def cmd_pose(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from . import sweep
+
+    if args.scheduler is not None and args.workers is not None:
+        raise UsageError("--workers sizes the local cluster; with --scheduler the cluster has its own workers")
+    workers = 2 if args.workers is None else args.workers
+    if workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
+    study = sweep.load_study(args.study)
+    prefix = args.out or f"{study.name}-sweep"
+    for suffix in (".csv", ".parquet", ".png"):
+        check_output_file(prefix + suffix, "--out")
+    where = args.scheduler or f"a local cluster of {workers} worker{'s' if workers > 1 else ''}"
+    print(f"pliant sweep: {study.name}, {len(study.tasks)} tasks ({study.sampling}"
+          f"{f', seed {study.seed}' if study.seed is not None else ''}; varied: {', '.join(study.varied) or 'nothing'})"
+          f" on {where} -> {prefix}.csv", flush=True)
+    bar = _ProgressBar(len(study.tasks), sys.stderr)
+    try:
+        with writing("--out", prefix):
+            result = sweep.run_study(study, out=prefix, workers=workers, scheduler=args.scheduler,
+                                     progress=bar.update, plot=not args.no_plot)
+    except sweep.StudyInterrupted as stop:
+        bar.finish()
+        r = stop.result
+        print(f"pliant sweep: interrupted; the unfinished tasks were cancelled; {len(r.rows)} of "
+              f"{len(study.tasks)} rows in {prefix}.csv", flush=True)
+        return 130
+    bar.finish()
+    statuses: dict = {}
+    for row in result.rows:
+        statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    print(f"  {len(result.rows)} rows: " + ", ".join(f"{n} {s}" for s, n in sorted(statuses.items())))
+    print(f"  {result.wall_s:.1f} s, {result.scenes_per_second:.2f} scenes/s, task CPU "
+          f"{sum(r['cpu_s'] for r in result.rows if r['cpu_s'] == r['cpu_s']):.1f} s")
+    for row in result.failed[:5]:
+        print(f"  task {row['task']} failed: {row['message']}")
+    print(f"  wrote {', '.join(str(p) for p in result.files.values())}")
+    return EXIT_FAILED if result.failed else EXIT_OK
+
+
+class _ProgressBar:
+    """A study's progress: one line redrawn on a terminal, a line per row otherwise (a log)."""
+
+    def __init__(self, total: int, stream):
+        self.total, self.stream, self.failed = total, stream, 0
+        self.tty = stream.isatty()
+        self.t0 = time.perf_counter()
+
+    def update(self, row, done: int, total: int) -> None:
+        self.failed += row["status"] == "error"
+        elapsed = time.perf_counter() - self.t0
+        if self.tty:
+            filled = int(30 * done / total)
+            self.stream.write(f"\r  [{'#' * filled}{'.' * (30 - filled)}] {done}/{total}  {self.failed} failed  "
+                              f"{elapsed:.0f} s")
+        else:
+            err = row["final_error_mm"]
+            what = row["message"] if row["status"] == "error" else f"{row['status']}, {err:.3f} mm"
+            self.stream.write(f"  {done}/{total} task {row['task']}: {what} ({elapsed:.1f} s)\n")
+        self.stream.flush()
+
+    def finish(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
 def cmd_gui(args) -> int:
     if not 0 <= args.port <= 65535:
         raise UsageError(f"--port must be in [0, 65535], got {args.port}")
@@ -448,6 +515,23 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also stream the joint angles: 'sim' (pliant's simulated controller) or the "
                          "controller's IP address (a real YuMi in EGM joint mode)")
     ps.set_defaults(func=cmd_pose)
+
+    sw = sub.add_parser("sweep", help="a batch study (YAML) on Dask: a grid or random sample of tasks, one table",
+                        description="Run a study (see pliant.sweep for the format; examples in meshes/studies/): "
+                                    "a grid or random sample over material values, meshes, targets, sequences "
+                                    "and optimizer options, each point a task on dask.distributed. Writes "
+                                    "PREFIX.csv (a row added as each task ends), PREFIX.parquet and the summary "
+                                    "plot PREFIX.png. A failing task's error is in its row; Ctrl-C cancels and "
+                                    "keeps the rows done. Exit code 1 when a task failed.")
+    sw.add_argument("study", help="the study file (.yaml)")
+    sw.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local cluster, one thread each (default: 2)")
+    sw.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                    help="run on this existing Dask cluster instead (its workers need this pliant installed "
+                         "and the study's files at the same paths)")
+    sw.add_argument("--out", metavar="PREFIX", help="output prefix (default: <name>-sweep)")
+    sw.add_argument("--no-plot", action="store_true", help="write no summary plot")
+    sw.set_defaults(func=cmd_sweep)
 
     g = sub.add_parser("gui", help="the browser GUI: drag the object, the robot follows",
                        description="Serve pliant's browser GUI (viser) for the default YuMi scene: drag a point "

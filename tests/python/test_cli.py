@@ -66,7 +66,7 @@ def test_user_mistakes_exit_2_without_traceback(tmp_path):
 
 
 def test_help_everywhere():
-    for args in ([], ["demo"], ["bench"], ["mesh"], ["pose"], ["stream"]):
+    for args in ([], ["demo"], ["bench"], ["mesh"], ["pose"], ["stream"], ["sweep"]):
         r = run(*args, "--help")
         assert r.returncode == 0 and "usage" in r.stdout
 
