@@ -144,6 +144,19 @@ def client():
         yield c
 
 
+def _environment(keys):
+    return {k: os.environ.get(k) for k in keys}
+
+
+def test_workers_run_one_thread_each_without_a_fixed_malloc_trim(client):
+    """Each worker keeps the BLAS, OpenMP and pliant's loops on one thread, and glibc's malloc
+    thresholds dynamic (dask's default MALLOC_TRIM_THRESHOLD_ cost 25-30 % more CPU per task)."""
+    keys = list(sweep.WORKER_ENVIRONMENT) + ["MALLOC_TRIM_THRESHOLD_"]
+    seen = client.run(_environment, keys)
+    assert len(seen) == 2
+    assert all(env == {**sweep.WORKER_ENVIRONMENT, "MALLOC_TRIM_THRESHOLD_": None} for env in seen.values())
+
+
 def test_a_failing_task_has_its_error_in_the_table_and_the_rest_finish(client, tmp_path):
     p = write_study(tmp_path, SMALL + "grid:\n  poisson_ratio: [0.3, 0.5]\n  youngs_modulus: [40e3, 60e3]\n"
                     "  cells_across: 2\n")
