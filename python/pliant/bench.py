@@ -39,7 +39,7 @@ COLUMNS = [
 
 
 def add_arguments(p) -> None:
-    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics", "control", "interactive", "stream"],
+    p.add_argument("suite", nargs="?", default="all", choices=["all", "statics", "kinematics", "control", "interactive", "sweep", "stream"],
                    help="which benchmarks to run (default: all)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds of streaming for the stream suite (default 60, 5 with --quick)")
@@ -291,7 +291,7 @@ def main(args) -> int:
         from .stream import benchmark as stream_benchmark
 
         return stream_benchmark.main(args)
-    suites = ["statics", "kinematics", "control", "interactive"] if args.suite == "all" else [args.suite]
+    suites = ["statics", "kinematics", "control", "interactive", "sweep"] if args.suite == "all" else [args.suite]
     for suite in suites:
         if suite == "statics":
             sizes = STATICS_SIZES[:-1] if args.quick else STATICS_SIZES
@@ -307,6 +307,13 @@ def main(args) -> int:
             print(f"pliant bench interactive (a scripted GUI session on the default bar; median of {repeats}, "
                   "see pliant.bench_interactive)", flush=True)
             rows, columns = bench_interactive.run(repeats), bench_interactive.COLUMNS
+        elif suite == "sweep":
+            from . import bench_sweep
+
+            repeats = 1 if args.quick else min(args.repeats, 3)
+            print(f"pliant bench sweep (batch-study throughput on Dask; median of {repeats}, see "
+                  "pliant.bench_sweep)", flush=True)
+            rows, columns = bench_sweep.run(repeats, args.quick), bench_sweep.COLUMNS
         else:
             from . import bench_control
 
