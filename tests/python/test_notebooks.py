@@ -110,6 +110,11 @@ EXPECTED = {
     "statics_tour.ipynb": [
         [lines(BAR_LAYERS)],  # the sag at every station along the bar
     ],
+    "sweep_material.ipynb": [
+        # the study's summary plot: final error and one joint against E, all 8 tasks
+        [{"lines": [], "scatters": [8]}, {"lines": [], "scatters": [8]}],
+        [lines(4, 4), lines(4, 4)],  # the same per Poisson ratio, over the 4 values of E
+    ],
 }
 
 
