@@ -268,10 +268,7 @@ def read_scene_file(path) -> SceneDescription:
     """Parse and check a scene file (see the module's docstring). Raises SceneFileError naming
     the file and line. :func:`pliant.scenes.load_scene` builds the solved Scene from it."""
     path = str(path)
-    root = yaml_input.read_document(path, "a scene file", SceneFileError)
-    if root is None:
-        raise SceneFileError(f"{path}:1: empty scene file")
-    top = _mapping(path, root, "the scene file")
+    root, top = yaml_input.read_mapping(path, "a scene file", "the scene file", SceneFileError)
     _check_keys(path, top, TOP_KEYS, "the scene file")
     robot = _robot(path, top)
     theta0 = _theta0(path, top, robot)

@@ -149,10 +149,7 @@ def _name(path, node) -> str:
 def load_sequence(path) -> Sequence:
     """Parse and check a sequence file. @raises SequenceError, FileNotFoundError."""
     path = str(path)
-    root = yaml_input.read_document(path, "a sequence file", SequenceError)
-    if root is None:
-        raise SequenceError(f"{path}:1: empty sequence file")
-    top = _mapping(path, root, "the sequence")
+    root, top = yaml_input.read_mapping(path, "a sequence file", "the sequence", SequenceError)
     if "stream" in top:
         _err(path, top["stream"][0], "streaming is chosen when the sequence runs (pliant pose --stream TARGET, "
                                      "or run_sequence(stream=...)), not in the file")

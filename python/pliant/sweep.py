@@ -229,10 +229,7 @@ def _parameter_items(path, node, what, reserved=()) -> dict:
 def load_study(path) -> Study:
     """Parse and check a study file (format in the module's docstring). @raises StudyError."""
     path = str(path)
-    root = yaml_input.read_document(path, "a study file", StudyError)
-    if root is None:
-        raise StudyError(f"{path}:1: empty study file")
-    top = _mapping(path, root, "the study")
+    root, top = yaml_input.read_mapping(path, "a study file", "the study", StudyError)
     _check_keys(path, top, TOP_KEYS, "the study")
     name = str(_py(top["name"][1])) if "name" in top else Path(path).stem
 

@@ -53,6 +53,16 @@ def read_document(path, what: str, error=ValueError):
     return root
 
 
+def read_mapping(path, what: str, top: str, error=ValueError):
+    """(root node, {key: (key node, value node)}) of a file whose document is a mapping: ``what``
+    names the kind of file ("a study file"), ``top`` its top level in messages ("the study"). An
+    empty file is refused."""
+    root = read_document(path, what, error)
+    if root is None:
+        raise error(f"{path}:1: empty {what.split(' ', 1)[-1]}")
+    return root, mapping(path, root, top, error)
+
+
 def check_nodes(path, root, what: str = "the file", error=ValueError) -> None:
     """Refuse tags that are not plain data, recursive aliases, and documents whose aliases expand
     to more than MAX_YAML_NODES nodes, counting each alias' expansion without building it."""
