@@ -184,7 +184,7 @@ def _values(path, node, name) -> list:
     """A grid entry: a list of values, or one value."""
     if isinstance(node, yaml.SequenceNode):
         if not node.value:
-            _err(path, node, f"grid: {name} is an empty list")
+            _err(path, node, f"{name} is an empty list")
         return [_check_value(path, n, name) for n in node.value]
     if isinstance(node, yaml.MappingNode):
         _err(path, node, f"grid: {name} must be a value or a list of values (distributions are for random:)")

@@ -187,6 +187,15 @@ def test_a_failing_task_has_its_error_in_the_table_and_the_rest_finish(client, t
     assert same_results(result.rows, [sweep.run_task(t) for t in study.tasks]) == []
 
 
+def test_a_running_cluster_is_used_through_its_scheduler_address(client, tmp_path):
+    """--scheduler: the study connects to the cluster, checks its workers run this pliant, and
+    its tasks run there."""
+    p = write_study(tmp_path, SMALL + "grid:\n  youngs_modulus: [40e3, 60e3]\n  cells_across: 2\n")
+    result = sweep.run_study(p, scheduler=client.scheduler.address)
+    assert [r["status"] for r in result.rows] == ["converged", "converged"]
+    assert {r["worker"] for r in result.rows} <= set(client.scheduler_info()["workers"])
+
+
 def test_a_worker_killed_mid_study_has_its_tasks_rerun(client, tmp_path):
     p = write_study(tmp_path, SMALL + "grid:\n  youngs_modulus: [30e3, 40e3, 50e3, 60e3, 70e3, 80e3]\n"
                     "  cells_across: 2\n")
