@@ -573,7 +573,11 @@ def _client(workers: int, scheduler: str | None, client):
     elif scheduler is not None:
         from distributed import Client
 
-        with Client(scheduler, timeout="30s") as c:
+        try:
+            c = Client(scheduler)  # waits distributed.comm.timeouts.connect (30 s by default)
+        except OSError as e:  # a timeout is one: not to be taken for a failed write of the table
+            raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        with c:
             c.wait_for_workers(1, timeout=60)
             _check_workers(c)
             yield c
@@ -632,10 +636,8 @@ def run_study(study: Study | str, out=None, workers: int = 2, scheduler: str | N
         study = load_study(study)
     _require("distributed" if workers or scheduler or client else None, "pyarrow" if out is not None else None)
     total = len(study.tasks)
-    writer = None
-    if out is not None:
-        out = Path(out)
-        writer = _RowWriter(out.with_name(out.name + ".csv"), study.columns)
+    out = Path(out) if out is not None else None
+    writer = []  # PREFIX.csv, opened with the first row: a study that ran nothing leaves no file
     rows: dict = {}
     t0 = [time.perf_counter()]  # reset once the cluster is up: its start is not the study's time
     t_last = [t0[0]]
@@ -643,8 +645,10 @@ def run_study(study: Study | str, out=None, workers: int = 2, scheduler: str | N
     def arrived(row):
         rows[row["task"]] = row
         t_last[0] = time.perf_counter()
-        if writer is not None:
-            writer.write(row)
+        if out is not None:
+            if not writer:
+                writer.append(_RowWriter(out.with_name(out.name + ".csv"), study.columns))
+            writer[0].write(row)
         if progress is not None:
             progress(row, len(rows), total)
 
@@ -660,8 +664,8 @@ def run_study(study: Study | str, out=None, workers: int = 2, scheduler: str | N
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        if writer is not None:
-            writer.close()
+        for w in writer:
+            w.close()
     result = StudyResult(study, [rows[i] for i in sorted(rows)], t_last[0] - t0[0], not interrupted)
     if out is not None and result.rows:
         result.files = write_table(result.rows, study.columns, out)

@@ -196,6 +196,20 @@ def test_a_running_cluster_is_used_through_its_scheduler_address(client, tmp_pat
     assert {r["worker"] for r in result.rows} <= set(client.scheduler_info()["workers"])
 
 
+def test_an_unreachable_scheduler_is_named(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    p = write_study(tmp_path, SMALL + "grid: {cells_across: 2}\n")
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "2s"}), \
+            pytest.raises(RuntimeError, match=f"cannot reach the Dask scheduler at {address}"):
+        sweep.run_study(p, scheduler=address)
+
+
 def test_a_worker_killed_mid_study_has_its_tasks_rerun(client, tmp_path):
     p = write_study(tmp_path, SMALL + "grid:\n  youngs_modulus: [30e3, 40e3, 50e3, 60e3, 70e3, 80e3]\n"
                     "  cells_across: 2\n")
