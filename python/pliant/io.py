@@ -166,17 +166,18 @@ def write_tet_mesh(
 
 
 def _reader_for(path: PathLike) -> Callable[[PathLike], TetMeshData]:
-    from .io_meshio import MESHIO_FORMATS
+    from .io_meshio import read_format
 
     readers = {".msh": read_msh, ".vtu": read_vtu, ".mesh": read_medit}
     suffix = Path(path).suffix.lower()
     if suffix == ".msh" and _is_binary_msh(path):
         return functools.partial(_read_through_meshio, file_format="gmsh")
-    if suffix in MESHIO_FORMATS:
-        return functools.partial(_read_through_meshio, file_format=MESHIO_FORMATS[suffix])
-    if suffix not in readers:
+    if suffix in readers:
+        return readers[suffix]
+    file_format = read_format(path)
+    if file_format is None:
         raise MeshFormatError(path, None, _unknown_suffix(suffix))
-    return readers[suffix]
+    return functools.partial(_read_through_meshio, file_format=file_format)
 
 
 def _read_through_meshio(path: PathLike, file_format: str) -> TetMeshData:
@@ -199,8 +200,8 @@ def _is_binary_msh(path: PathLike) -> bool:
 
 
 def _unknown_suffix(suffix: str) -> str:
-    return (f"unknown suffix {suffix!r} (supported: .msh, .vtu, .mesh; through meshio: "
-            ".vtk, .xdmf, .xmf, .inp)")
+    return (f"unknown suffix {suffix!r} (supported: .msh, .vtu, .mesh; through meshio: .vtk, .xdmf, "
+            ".xmf, .inp and every other format meshio reads)")
 
 
 # --------------------------------------------------------------------------

@@ -3,8 +3,10 @@
 pliant's own readers (``.msh`` ASCII, ``.vtu``, ``.mesh``, in :mod:`pliant.io`) name the line of a
 malformed file; meshio does not, and on some malformed files it exits the interpreter instead of
 raising. So those formats stay with pliant's readers, and meshio takes the rest: binary Gmsh
-``.msh`` (read), legacy VTK ``.vtk``, XDMF ``.xdmf``/``.xmf`` (with h5py), Abaqus ``.inp``. Either way the mesh then goes through the same checks (orientation, degenerate elements,
-NaN coordinates, index ranges) when it becomes a TetMesh.
+``.msh`` and every other format meshio reads (Abaqus ``.inp``, legacy VTK ``.vtk``, XDMF
+``.xdmf``/``.xmf`` with h5py, MED, Netgen ``.vol``, SU2, ...), and writes ``.vtk``, ``.xdmf`` and
+``.inp``. Either way the mesh then goes through the same checks (orientation, degenerate
+elements, NaN coordinates, index ranges) when it becomes a TetMesh.
 """
 
 from __future__ import annotations
@@ -14,8 +16,24 @@ from os import PathLike
 
 import numpy as np
 
-#: suffix -> meshio's file format name, for the formats read and written through meshio
+#: suffix -> meshio's file format name, for the formats written through meshio (and read: any
+#: other suffix meshio knows is read through it too, see read_format)
 MESHIO_FORMATS = {".vtk": "vtk", ".xdmf": "xdmf", ".xmf": "xdmf", ".inp": "abaqus"}
+
+
+def read_format(path: PathLike) -> str | None:
+    """meshio's file format for reading this path (by its longest known ending, e.g. ``.vol.gz``),
+    or None when neither pliant's list nor meshio knows it (or meshio is not installed)."""
+    name = os.path.basename(os.fspath(path)).lower()
+    suffix = os.path.splitext(name)[1]
+    if suffix in MESHIO_FORMATS:
+        return MESHIO_FORMATS[suffix]
+    try:
+        import meshio
+    except ImportError:
+        return None
+    endings = [e for e in meshio.extension_to_filetypes if name.endswith(e)]
+    return meshio.extension_to_filetypes[max(endings, key=len)][0] if endings else None
 
 
 class MeshioFailure(ValueError):
@@ -46,8 +64,10 @@ def read_with_meshio(path: PathLike, file_format: str | None = None):
     blocks = [i for i, c in enumerate(m.cells) if c.type == "tetra"]
     if not blocks:
         kinds = sorted({c.type for c in m.cells}) or ["none"]
-        higher = " (higher-order tetrahedra are not supported; use 4-node ones)" if "tetra10" in kinds else ""
-        raise MeshioFailure(f"no 4-node tetrahedra in the file (cells: {', '.join(kinds)}){higher}")
+        hint = (" (higher-order tetrahedra are not supported; use 4-node ones)" if "tetra10" in kinds else
+                " (a surface: 'pliant mesh tetrahedralize' fills a closed one with tetrahedra)"
+                if set(kinds) <= {"triangle", "quad", "line", "vertex"} else "")
+        raise MeshioFailure(f"no 4-node tetrahedra in the file (cells: {', '.join(kinds)}){hint}")
     tets = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64) for i in blocks])
     point_data = {k: np.asarray(v) for k, v in m.point_data.items() if len(v) == len(points)}
     cell_data = {}

@@ -1031,6 +1031,19 @@ def test_binary_msh_is_read_through_meshio(tmp_path: Path) -> None:
     assert same_bits(mesh.points, points) and same_bits(mesh.tets, tets)
 
 
+@pytest.mark.parametrize("name", ["grid.su2", "grid.vol", "grid.vol.gz", "grid.med", "grid.mdpa"])
+def test_any_format_meshio_reads_is_read(tmp_path: Path, name: str) -> None:
+    import meshio
+
+    points, tets = grid_mesh(2)
+    points[0] = [0.0, 0.0, 0.0]
+    path = tmp_path / name
+    meshio.write(path, meshio.Mesh(points, [("tetra", tets)]))
+    mesh = pio.read_tet_mesh(path)
+    np.testing.assert_allclose(mesh.points, points, rtol=1e-7, atol=1e-12)
+    np.testing.assert_array_equal(mesh.tets, tets)
+
+
 def test_meshio_failures_are_named_errors_not_exits(tmp_path: Path) -> None:
     import meshio
 
@@ -1039,14 +1052,14 @@ def test_meshio_failures_are_named_errors_not_exits(tmp_path: Path) -> None:
     expect_error(write_text(tmp_path, "fake.msh", "$MeshFormat\n4.1 1 8\ngarbage\n"), None, "not a readable gmsh file")
     surface = tmp_path / "tri.vtk"
     meshio.write(surface, meshio.Mesh(np.eye(3), [("triangle", np.array([[0, 1, 2]]))]))
-    expect_error(surface, None, "no 4-node tetrahedra", "triangle")
+    expect_error(surface, None, "no 4-node tetrahedra", "triangle", "pliant mesh tetrahedralize")
     quadratic = tmp_path / "t10.vtk"
     p10 = np.random.default_rng(0).uniform(size=(10, 3))
     meshio.write(quadratic, meshio.Mesh(p10, [("tetra10", np.arange(10)[None, :])]))
     expect_error(quadratic, None, "higher-order tetrahedra are not supported")
     with pytest.raises(FileNotFoundError, match="missing.inp"):
         pio.read_tet_mesh(tmp_path / "missing.inp")
-    with pytest.raises(ValueError, match="unknown suffix '.stl'.*through meshio: .vtk"):
-        pio.read_tet_mesh(write_text(tmp_path, "part.stl", "solid x\nendsolid x\n"))
+    with pytest.raises(ValueError, match="unknown suffix '.abc'.*every other format meshio reads"):
+        pio.read_tet_mesh(write_text(tmp_path, "part.abc", "0 0 0\n"))
     with pytest.raises(ValueError, match="points must be finite"):  # pliant's checks before meshio's writer
         pio.write_tet_mesh(tmp_path / "bad.vtk", np.full((4, 3), np.nan), np.array([[0, 1, 2, 3]]))
