@@ -2,7 +2,7 @@
 name: fig5_s_curve
 scene: yumi_bar
 optimizer: {method: gauss_newton}
-duration: 3.0
+duration: 5.0   # the robot reaches the S in about 3.5 s at the default 30 % speed
 steps:
   - at: 0.0
     centerline: {s_curve: 0.025}   # a vertical S of 25 mm amplitude

@@ -460,7 +460,10 @@ def open_page(browser, app):
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(app.url)
-    page.wait_for_selector("canvas", timeout=60000)
+    # the scene's canvas: the page has others (0 x 0 until used), and the first in the DOM may be
+    # one of those, which a selector wait would wait on for ever
+    page.wait_for_function("() => [...document.querySelectorAll('canvas')].some(c => c.width > 0 && c.height > 0)",
+                           timeout=60000)
     assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
     client = next(iter(app.server.get_clients().values()))
     assert wait_for(lambda: client.camera.image_width > 0, 30)
@@ -753,9 +756,15 @@ def test_optimizer_choice_from_the_panel(browser_app):
     assert session.error_message is None
     assert wait_for(lambda: session.state().iterations > 0, 20)
     assert not errors, errors
+    session.clear()  # nothing left running for the tests after this one
 
 
 def test_frame_page_offers_no_centerline_mode(browser):
+    # the last test of the module: the bar's page, still rendering, and its controller, still
+    # optimizing, would share the two cores with this page's start (a slow machine timed out)
+    for context in browser.contexts:
+        for other in context.pages:
+            other.close()
     app = GuiApp(scenes.yumi_frame(), port=0).start()
     try:
         page, client, errors = open_page(browser, app)

@@ -69,7 +69,9 @@ def test_community_yumi_is_drawn_from_its_meshes():
                 errors = []
                 page.on("pageerror", lambda e: errors.append(str(e)))
                 page.goto(app.url)
-                page.wait_for_selector("canvas", timeout=60000)
+                page.wait_for_function(  # the scene's canvas, not one of the page's 0 x 0 ones
+                    "() => [...document.querySelectorAll('canvas')].some(c => c.width > 0 && c.height > 0)",
+                    timeout=60000)
                 assert wait_for(lambda: len(app.server.get_clients()) == 1)
                 time.sleep(3.0)  # the meshes arrive and the first frames are drawn
                 img = matplotlib.image.imread(io.BytesIO(page.screenshot()), format="png")[..., :3]
