@@ -36,7 +36,6 @@ grips both hold, a theta0 outside the limits.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -50,12 +49,7 @@ class SceneFileError(ValueError):
     """A malformed scene file: the message names the file, the line and the offending key or value."""
 
 
-_err = partial(yaml_input.fail, error=SceneFileError)
-_number = partial(yaml_input.number, error=SceneFileError)
-_point = partial(yaml_input.point, error=SceneFileError)
-_mapping = partial(yaml_input.mapping, error=SceneFileError)
-_check_keys = partial(yaml_input.check_keys, error=SceneFileError)
-_file = partial(yaml_input.file_path, error=SceneFileError)
+_err, _number, _point, _mapping, _check_keys, _file = yaml_input.raising(SceneFileError)
 _py = yaml_input.value
 
 TOP_KEYS = {"name", "robot", "theta0", "object", "grips", "stiffness", "gravity"}

@@ -39,7 +39,6 @@ from __future__ import annotations
 import csv
 import time
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -82,12 +81,8 @@ class Sequence:
 
 
 # the shared readers (pliant.yaml_input), raising SequenceError
-_err = partial(yaml_input.fail, error=SequenceError)
+_err, _number, _point, _mapping, _check_keys, _file = yaml_input.raising(SequenceError)
 _py = yaml_input.value
-_number = partial(yaml_input.number, error=SequenceError)
-_point = partial(yaml_input.point, error=SequenceError)
-_mapping = partial(yaml_input.mapping, error=SequenceError)
-_check_keys = partial(yaml_input.check_keys, error=SequenceError)
 
 
 def _scene_mapping(path, node) -> dict:

@@ -50,7 +50,6 @@ import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -66,12 +65,8 @@ class StudyError(ValueError):
     """A malformed study file: the message names the file, the line and the offending key or value."""
 
 
-_err = partial(yaml_input.fail, error=StudyError)
+_err, _number, _point, _mapping, _check_keys, _file = yaml_input.raising(StudyError)
 _py = yaml_input.value
-_number = partial(yaml_input.number, error=StudyError)
-_mapping = partial(yaml_input.mapping, error=StudyError)
-_check_keys = partial(yaml_input.check_keys, error=StudyError)
-_file = partial(yaml_input.file_path, error=StudyError)
 
 TOP_KEYS = {"name", "scene", "job", "optimizer", "grid", "random"}
 JOB_KEYS = {"s_curve", "lift", "sequence"}

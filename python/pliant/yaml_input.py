@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from functools import partial
+
 import numpy as np
 import yaml
 
@@ -150,3 +152,9 @@ def file_path(path, node, what, error=ValueError) -> str:
     if not f.is_file():
         fail(path, node, f"{what} file {str(f)!r} does not exist", error)
     return str(f)
+
+
+def raising(error):
+    """The readers above with their ``error`` fixed, for one file format's module:
+    (fail, number, point, mapping, check_keys, file_path)."""
+    return tuple(partial(f, error=error) for f in (fail, number, point, mapping, check_keys, file_path))
