@@ -175,6 +175,8 @@ void bind_control(nb::module_& m) {
            "the current state first. The scene's state is not changed.")
       .def("dof_masses", &ShapeScene::dof_masses, "(3n,) kg")
       .def_prop_ro("statics_solves", &ShapeScene::statics_solves)
+      .def_prop_ro("factorizations", &ShapeScene::factorizations,
+                   "numeric factorizations of the statics Hessian so far (solves and sensitivities)")
       .def_prop_ro("last_summary", &ShapeScene::last_summary)
       .def_prop_ro("grip_targets", [](const ShapeScene& s) { return s.grips().targets(); },
                    "(k, 3) the gripper-fixed points T_e(theta) l_i (m), in grip_nodes order.")
@@ -477,6 +479,8 @@ void bind_control(nb::module_& m) {
       .def_prop_ro("mean_error_mm", &OptimizationResult::mean_error_mm)
       .def_ro("iterations", &OptimizationResult::iterations)
       .def_ro("statics_solves", &OptimizationResult::statics_solves)
+      .def_ro("factorizations", &OptimizationResult::factorizations,
+              "numeric factorizations of the statics Hessian (solves and sensitivities)")
       .def_ro("wall_time", &OptimizationResult::wall_time, "seconds")
       .def_ro("status", &OptimizationResult::status)
       .def_ro("message", &OptimizationResult::message)

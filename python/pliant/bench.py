@@ -327,7 +327,7 @@ def main(args) -> int:
             from . import bench_control
 
             print("pliant bench control (shape control; see pliant.bench_control for the cases)", flush=True)
-            rows = bench_control.run(args.quick) + run_control_scaling(args.quick)
+            rows = bench_control.run(args.quick, min(args.repeats, 3)) + run_control_scaling(args.quick)
             columns = bench_control.COLUMNS
         for r in rows:
             r["suite"] = suite

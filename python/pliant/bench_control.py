@@ -8,6 +8,12 @@
 - retarget: after converging on fig5, the curve moved 2 cm up; time to reconverge.
 - scaling: the fig5 case on bars of 1.5k, 12k and 93k tets (Gauss-Newton): time per iteration,
   to 1% of the final error, and the peak memory of a process running only that case.
+
+Every optimizer row gives wall and process CPU time (medians of --repeats runs; iterations and
+solves are the same each run), the statics factorizations per outer iteration, and the CPU time
+per iteration over its physical limit: one factorization and the nq back-substitutions of dx/dtheta
+(the least an iteration of a sensitivity-based method can cost), timed on the same mesh in the
+same run.
 - coarse to fine: the fig5 case on the 12k and 93k-tet bars optimized first on the default bar,
   then finished on the fine one (pliant.control.minimize_coarse_to_fine): whole time, wall and CPU,
   fine iterations and final error, beside the direct run's in the scaling rows.
@@ -17,6 +23,7 @@ from __future__ import annotations
 
 import json
 import resource
+import statistics
 import sys
 import time
 
@@ -30,9 +37,39 @@ from .scenes import s_curve
 METHODS = ("gauss_newton", "lbfgs", "bfgs", "ipopt")
 
 
-def _row(case, method, r, extra=None):
+def physical_limit_ms(scene) -> float:
+    """CPU ms of one factorization of the statics Hessian and the nq back-substitutions of
+    dx/dtheta at the scene's current state (medians of 3)."""
+    factor, back = [], []
+    theta = scene.theta.copy()
+    for k in range(3):
+        scene.solve(theta + 1e-7 * (k + 1))  # a new state, so its factorization is made afresh
+        summary = scene.core.last_summary
+        factor.append(summary.factorization_seconds / max(1, summary.factorizations))
+        c0 = time.process_time()
+        scene.sensitivity()
+        back.append(time.process_time() - c0)
+    scene.solve(theta)
+    return (statistics.median(factor) + statistics.median(back)) * 1e3
+
+
+def timed(run, repeats: int):
+    """(result of the last run, median wall s, median process CPU s) of `repeats` calls of run()."""
+    walls, cpus, r = [], [], None
+    for _ in range(max(1, repeats)):
+        c0 = time.process_time()
+        r = run()
+        cpus.append(time.process_time() - c0)
+        walls.append(r.wall_time)
+    return r, statistics.median(walls), statistics.median(cpus)
+
+
+def _row(case, method, r, wall, cpu, limit_ms, extra=None):
+    per_it = cpu / max(1, r.iterations) * 1e3
     row = {"case": case, "method": method, "time_to_1pct_ms": time_to_1_percent(r) * 1e3,
-           "total_ms": r.wall_time * 1e3, "iterations": r.iterations, "statics_solves": r.statics_solves,
+           "total_ms": wall * 1e3, "cpu_ms": cpu * 1e3, "iterations": r.iterations, "statics_solves": r.statics_solves,
+           "factorizations_per_iteration": r.factorizations / max(1, r.iterations),
+           "cpu_ms_per_iteration": per_it, "limit_ms": limit_ms, "over_limit": per_it / limit_ms,
            "final_error_mm": r.mean_error_mm, "status": r.status.name}
     row.update(extra or {})
     return row
@@ -46,7 +83,7 @@ def fig5_case(scene, method, max_iterations=200):
     return control.minimize(scene, obj, scene.theta0, method=method, max_iterations=max_iterations), centre, obj
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, repeats: int = 3) -> list[dict]:
     rows = []
     bar = scenes.yumi_bar()
     # sensitivity vs finite differences
@@ -67,14 +104,23 @@ def run(quick: bool = False) -> list[dict]:
                  "statics_solves": 28, "final_error_mm": "", "status": f"speed-up {t_fd / np.median(t):.0f}x, "
                  f"max column rel. difference {err:.1e}"})
     # fig 5 per optimizer
+    repeats = 1 if quick else repeats
+    bar.solve(bar.theta0)
+    bar_limit = physical_limit_ms(bar)
     methods = METHODS if not quick else ("gauss_newton",)
     for m in methods:
-        r, centre, obj = fig5_case(bar, m)
-        rows.append(_row("fig5 S-curve (bar)", m, r))
+        r, wall, cpu = timed(lambda: fig5_case(bar, m)[0], repeats)
+        rows.append(_row("fig5 S-curve (bar)", m, r, wall, cpu, bar_limit))
         if m == "gauss_newton":
+            _, centre, obj = fig5_case(bar, m)
             centre.set_curve(s_curve(centre, lift=0.02))
-            r2 = control.minimize(bar, obj, method=m, max_iterations=200)
-            rows.append(_row("retarget +2 cm (bar)", m, r2))
+            converged = bar.theta.copy()
+
+            def retarget():
+                bar.solve(converged)
+                return control.minimize(bar, obj, converged, method=m, max_iterations=200)
+            r2, wall, cpu = timed(retarget, repeats)
+            rows.append(_row("retarget +2 cm (bar)", m, r2, wall, cpu, bar_limit))
     # fig 4 frame, four node targets
     frame = scenes.yumi_frame()
     theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
@@ -82,20 +128,26 @@ def run(quick: bool = False) -> list[dict]:
     X = frame.positions.copy()
     corners = [frame.nearest_node(p) for p in
                (X.mean(axis=0) + d for d in ([0.165, 0.165, 0], [0.165, -0.165, 0], [-0.165, 0.165, 0], [-0.165, -0.165, 0]))]
+    frame.solve(frame.theta0)
+    frame_limit = physical_limit_ms(frame)
     for m in methods:
-        frame.solve(frame.theta0)
-        obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
-        r = control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200)
-        rows.append(_row("fig4 frame, 4 node targets", m, r))
+        def fig4():
+            frame.solve(frame.theta0)
+            obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
+            return control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200)
+        r, wall, cpu = timed(fig4, repeats)
+        rows.append(_row("fig4 frame, 4 node targets", m, r, wall, cpu, frame_limit))
     return rows
 
 
 def scaling_case(cells: int) -> dict:
     scene = scenes.yumi_bar(mesh=make_bar(cells))
+    c0 = time.process_time()
     r, _, _ = fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)
-    per_it = r.wall_time / max(1, r.iterations)
-    return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r,
-                {"ms_per_iteration": per_it * 1e3,
+    cpu = time.process_time() - c0
+    limit = physical_limit_ms(scene)
+    return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r, r.wall_time, cpu, limit,
+                {"ms_per_iteration": r.wall_time / max(1, r.iterations) * 1e3,
                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0})
 
 
@@ -120,7 +172,9 @@ def coarse_to_fine_case(cells: int) -> dict:
 COLUMNS = [
     ("case", "case", "{}"), ("method", "method", "{}"), ("time_to_1pct_ms", "to 1% ms", "{:.1f}"),
     ("total_ms", "total ms", "{:.1f}"), ("cpu_ms", "CPU ms", "{:.1f}"), ("iterations", "iters", "{}"), ("statics_solves", "statics", "{}"),
-    ("final_error_mm", "final error mm", "{:.4f}"), ("ms_per_iteration", "ms/iter", "{:.1f}"),
+    ("factorizations_per_iteration", "fact/iter", "{:.2f}"), ("ms_per_iteration", "ms/iter", "{:.1f}"),
+    ("cpu_ms_per_iteration", "CPU ms/iter", "{:.2f}"), ("limit_ms", "limit ms", "{:.2f}"),
+    ("over_limit", "x limit", "{:.1f}"), ("final_error_mm", "final error mm", "{:.4f}"),
     ("peak_rss_mb", "peak RSS MB", "{:.0f}"), ("status", "status", "{}"),
 ]
 

@@ -473,6 +473,23 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
     assert r.mean_error_mm <= 1.01 * error_mm + 1e-6, r.brief_report()
 
 
+# Numeric factorizations of the statics Hessian per outer iteration when pinned (the least is one:
+# the Hessian at each accepted equilibrium, for its Jacobian). Newton's factorization at the
+# solution serves the Jacobian and the next first-order prediction; a change that makes the
+# sensitivity factorize again costs one or two more per iteration (planted: 3.69 -> 5.83 on Fig. 5).
+PINNED_FACTORIZATIONS_PER_ITERATION = {
+    ("fig5", "gauss_newton"): 3.69,
+    ("fig4", "gauss_newton"): 3.5,
+}
+
+
+@pytest.mark.parametrize("case, method", sorted(PINNED_FACTORIZATIONS_PER_ITERATION))
+def test_factorizations_per_iteration_stay_where_they_were(paper_case, case, method):
+    r = paper_case(case, method)
+    per_iteration = r.factorizations / r.iterations
+    assert 1.0 <= per_iteration <= 1.1 * PINNED_FACTORIZATIONS_PER_ITERATION[case, method], r.brief_report()
+
+
 # The quasi-Newton methods restart from the Gauss-Newton model whenever a step is cut, which makes
 # their counts less regular than LM's: the same regression test, with a wider margin.
 PINNED_QUASI_NEWTON_ITERATIONS = {
@@ -638,3 +655,17 @@ def test_coarse_to_fine_reaches_the_fine_optimum_in_a_few_fine_iterations():
     assert r.fine.iterations <= 6 and direct.iterations >= 15, (r.fine.iterations, direct.iterations)
     np.testing.assert_array_equal(fine.theta, r.theta)
     assert r.cpu_time > 0 and r.wall_time > 0
+
+
+def test_bench_control_rows_give_cpu_time_factorizations_and_the_physical_limit():
+    from pliant.bench_control import COLUMNS, _row, fig5_case, physical_limit_ms, timed
+
+    bar = pliant.scenes.yumi_bar()
+    r, wall, cpu = timed(lambda: fig5_case(bar, "gauss_newton", max_iterations=3)[0], 2)
+    limit = physical_limit_ms(bar)
+    row = _row("fig5", "gauss_newton", r, wall, cpu, limit)
+    assert r.iterations == 3 and r.factorizations >= 3  # at least the one at each accepted state
+    assert row["factorizations_per_iteration"] == r.factorizations / 3
+    assert limit > 0 and row["cpu_ms"] > 0 and row["over_limit"] == pytest.approx(row["cpu_ms_per_iteration"] / limit)
+    shown = {key for key, _, _ in COLUMNS}
+    assert {"cpu_ms", "factorizations_per_iteration", "cpu_ms_per_iteration", "limit_ms", "over_limit"} <= shown

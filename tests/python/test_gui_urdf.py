@@ -74,7 +74,8 @@ def test_community_yumi_is_drawn_from_its_meshes():
                     timeout=60000)
                 assert wait_for(lambda: len(app.server.get_clients()) == 1)
                 time.sleep(3.0)  # the meshes arrive and the first frames are drawn
-                img = matplotlib.image.imread(io.BytesIO(page.screenshot()), format="png")[..., :3]
+                # swiftshader draws the 21 meshes in software: slow on a loaded machine
+                img = matplotlib.image.imread(io.BytesIO(page.screenshot(timeout=120000)), format="png")[..., :3]
                 browser.close()
             assert not errors, errors
             shots[label] = img[:, : int(0.6 * img.shape[1])]  # left of the panel

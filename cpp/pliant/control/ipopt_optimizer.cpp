@@ -186,7 +186,7 @@ class ThetaTnlp final : public Ipopt::TNLP {
 
 OptimizationResult minimize_with_ipopt(ReducedProblem& problem, ConstRef<VecX> theta_start, const OptimizerOptions& options) {
   Timer clock;
-  const long solves0 = problem.scene().statics_solves();
+  const long solves0 = problem.scene().statics_solves(), factorizations0 = problem.scene().factorizations();
   OptimizationResult r;
   // the cost: every term but the barriers, which become bounds and constraints
   Objective cost;
@@ -294,7 +294,7 @@ OptimizationResult minimize_with_ipopt(ReducedProblem& problem, ConstRef<VecX> t
       if (r.status == OptimizerStatus::CONVERGED) r.status = OptimizerStatus::MAX_ITERATIONS;
     }
   }
-  fill_result(problem, solves0, clock.seconds(), r);
+  fill_result(problem, solves0, factorizations0, clock.seconds(), r);
   return r;
 }
 

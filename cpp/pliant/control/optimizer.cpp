@@ -360,7 +360,9 @@ std::unique_ptr<ThetaOptimizer> make_theta_optimizer(const OptimizerOptions& opt
   throw_invalid("make_theta_optimizer: Ipopt runs through minimize(), not step by step");
 }
 
-void fill_result(ReducedProblem& problem, long solves_at_start, double wall_time, OptimizationResult& r) {
+void fill_result(ReducedProblem& problem, long solves_at_start, long factorizations_at_start, double wall_time,
+                 OptimizationResult& r) {
+  r.factorizations = problem.scene().factorizations() - factorizations_at_start;
   r.theta = problem.scene().theta();
   r.x = problem.scene().positions();
   r.objective = problem.value();
@@ -377,13 +379,13 @@ OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start,
   if (options.method == OptimizerMethod::IPOPT) return minimize_with_ipopt(problem, theta_start, options);
 
   Timer clock;
-  const long solves0 = problem.scene().statics_solves();
+  const long solves0 = problem.scene().statics_solves(), factorizations0 = problem.scene().factorizations();
   OptimizationResult r;
   auto opt = make_theta_optimizer(options);
   auto finish = [&](OptimizerStatus status, const std::string& message) {
     r.status = status;
     r.message = message;
-    fill_result(problem, solves0, clock.seconds(), r);
+    fill_result(problem, solves0, factorizations0, clock.seconds(), r);
     return r;
   };
   if (!opt->start(problem, theta_start))

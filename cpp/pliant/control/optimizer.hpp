@@ -64,6 +64,7 @@ struct OptimizationResult {
   double mean_error_mm() const { return 1e3 * mean_error; }
   int iterations = 0;
   long statics_solves = 0;
+  long factorizations = 0; ///< numeric factorizations of the statics Hessian (solves and sensitivities)
   double wall_time = 0.0;  ///< seconds
   OptimizerStatus status = OptimizerStatus::FAILED;
   std::string message;
@@ -114,7 +115,8 @@ class ThetaOptimizer {
 std::unique_ptr<ThetaOptimizer> make_theta_optimizer(const OptimizerOptions& options);
 
 /// Fill r's state fields (theta, x, objective, error, statics solves, wall time) from the scene.
-void fill_result(ReducedProblem& problem, long solves_at_start, double wall_time, OptimizationResult& r);
+void fill_result(ReducedProblem& problem, long solves_at_start, long factorizations_at_start, double wall_time,
+                 OptimizationResult& r);
 
 /// Minimise from theta_start to convergence with the chosen method (Ipopt included).
 OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start, const OptimizerOptions& options);

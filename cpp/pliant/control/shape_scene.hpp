@@ -136,6 +136,9 @@ class ShapeScene {
 
   /// Number of statics solves so far (including failed ones).
   long statics_solves() const { return statics_solves_; }
+  /// Numeric factorizations of the statics Hessian so far (Newton's, the sensitivity's, failed
+  /// attempts included): with statics_solves, where an optimizer's time goes.
+  long factorizations() const { return solver_ ? solver_->total_factorizations() : 0; }
   const StaticsSummary& last_summary() const { return last_summary_; }
 
   const RobotModel& robot() const { return *robot_; }

@@ -142,6 +142,11 @@ double StaticsSolver::max_nodal_force(const VecX& g) const {
   return r;
 }
 
+bool StaticsSolver::factorize_assembled() {
+  ++total_factorizations_;
+  return linear_->factorize(problem_->assembler().matrix());
+}
+
 bool StaticsSolver::factorize_current(const VecX& x, bool project, StaticsSummary& s, bool* exact) {
   auto assemble = [&](bool proj) {
     ScopedTimer t(s.assembly_seconds);
@@ -151,7 +156,7 @@ bool StaticsSolver::factorize_current(const VecX& x, bool project, StaticsSummar
   auto factor = [&]() {
     ScopedTimer t(s.factorization_seconds);
     ++s.factorizations;
-    return linear_->factorize(problem_->assembler().matrix());
+    return factorize_assembled();
   };
   *exact = !project;
   chord_basis_ = false;
@@ -271,7 +276,7 @@ StaticsSummary StaticsSolver::solve() {
         problem_->assemble_hessian(x, false);
         apply_fixed_to_matrix();
         ++s.factorizations;
-        factor_exact_ = linear_->factorize(problem_->assembler().matrix());
+        factor_exact_ = factorize_assembled();
         factor_current_ = factor_exact_;
         factor_revision_ = problem_->hessian_revision();
         chord_basis_ = factor_exact_;
@@ -370,7 +375,7 @@ bool StaticsSolver::factorize_exact_hessian() {
   ensure_pattern();
   problem_->assemble_hessian(x_, false);
   apply_fixed_to_matrix();
-  factor_current_ = linear_->factorize(problem_->assembler().matrix());
+  factor_current_ = factorize_assembled();
   factor_exact_ = factor_current_;
   factor_revision_ = problem_->hessian_revision();
   chord_basis_ = factor_current_;

@@ -120,6 +120,9 @@ class StaticsSolver {
   StaticsProblem& problem() { return *problem_; }
   const StaticsProblem& problem() const { return *problem_; }
   const LinearSolver& linear_solver() const { return *linear_; }
+  /// Numeric factorizations this solver has made, solves and factorize_exact_hessian together
+  /// (a failed attempt counts: it costs as much).
+  long total_factorizations() const { return total_factorizations_; }
 
   /// Whether the held factorization is of the exact Hessian at positions() (true after a
   /// converged solve whose last iterate did not need projection or regularisation).
@@ -138,6 +141,7 @@ class StaticsSolver {
   void apply_fixed(VecX& g) const;
   void apply_fixed_to_matrix();
   bool factorize_current(const VecX& x, bool project, StaticsSummary& s, bool* exact);
+  bool factorize_assembled();  // the assembled matrix, counted
   double max_nodal_force(const VecX& g) const;
 
   std::shared_ptr<StaticsProblem> problem_;
@@ -158,6 +162,7 @@ class StaticsSolver {
   std::uint64_t chord_revision_ = 0;
   bool factor_current_ = false;
   std::function<bool()> interrupt_;
+  long total_factorizations_ = 0;
 };
 
 }  // namespace pliant

@@ -134,6 +134,24 @@ TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
   EXPECT_LT((other.positions() - solver.positions()).cwiseAbs().maxCoeff(), 1e-8);  // both within tolerance
 }
 
+TEST(StaticsSolver, TotalFactorizationsCountEverySolveAndExplicitFactorization) {
+  BarScene scene({10, 2, 2});
+  StaticsSolver solver(scene.problem);
+  EXPECT_EQ(solver.total_factorizations(), 0);
+  long expected = solver.solve().factorizations;
+  ASSERT_GT(expected, 1);
+  MatX3 lifted = scene.anchor_rest;
+  lifted.col(2).array() += 0.002;
+  scene.anchors->set_targets(lifted);
+  expected += solver.solve().factorizations;
+  EXPECT_EQ(solver.total_factorizations(), expected);
+  EXPECT_TRUE(solver.factorize_exact_hessian());  // held already: no new one
+  EXPECT_EQ(solver.total_factorizations(), expected);
+  scene.anchors->set_stiffness(2.0 * scene.anchors->stiffness());  // the held one is stale
+  EXPECT_TRUE(solver.factorize_exact_hessian());
+  EXPECT_EQ(solver.total_factorizations(), expected + 1);
+}
+
 TEST(StaticsSolver, FactorizationAtSolutionIsTheExactHessian) {
   BarScene scene({10, 2, 2});
   StaticsSolver solver(scene.problem);
