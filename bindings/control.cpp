@@ -601,7 +601,11 @@ void bind_control(nb::module_& m) {
       .def_ro("unplanned_returns", &ControllerState::unplanned_returns,
               "restores for which no simulated way back ended on the state returned to")
       .def_ro("planning", &ControllerState::planning,
-              "a restore's way back is being planned (the path holds meanwhile)");
+              "a restore's way back is being planned (the path holds meanwhile)")
+      .def_ro("parameters_version", &ControllerState::parameters_version,
+              "model parameter updates applied (set_parameters)")
+      .def_ro("parameters_error", &ControllerState::parameters_error,
+              "why the last parameter update was refused (the previous parameters kept), empty if applied");
 
   nb::class_<PyInteractiveController>(m, "InteractiveController",
                                       "Optimizer iterations in a background C++ thread while targets change.")
@@ -623,6 +627,14 @@ void bind_control(nb::module_& m) {
       .def("state", &InteractiveController::state, nb::call_guard<nb::gil_scoped_release>())
       .def("history", &InteractiveController::history, nb::call_guard<nb::gil_scoped_release>())
       .def("restore", &InteractiveController::restore, "theta"_a, "x"_a, "nodes"_a, "targets"_a, "centerline"_a)
+      .def("set_parameters", &InteractiveController::set_parameters, "parameters"_a,
+           "Stage new model parameters (applied between iterations: the object re-solved at the published\n"
+           "joints, the optimizer restarted from there); state.parameters_version counts those applied.")
+      .def_prop_ro("parameters_staged", &InteractiveController::parameters_staged)
+      .def("published_twin", &InteractiveController::published_twin, "timeout"_a = 30.0,
+           nb::call_guard<nb::gil_scoped_release>(),
+           "An independent scene at the published state (joints, equilibrium, parameters), made by the\n"
+           "controller's thread between iterations: safe while it runs.")
       .def("wait_settled", &InteractiveController::wait_settled, "timeout"_a,
            nb::call_guard<nb::gil_scoped_release>())
       .def_prop_ro("path_limits", &InteractiveController::path_limits)

@@ -36,7 +36,9 @@ from __future__ import annotations
 import csv
 import math
 import os
+import threading
 import time
+import types
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,7 +50,8 @@ from .mesh import nearest_surface_point
 
 __all__ = ["MarkerBinding", "PoseObservations", "Observations", "ObservationFileError", "CalibrationResult",
            "CalibrationWarning", "calibrate", "read_observations", "write_observations", "synthetic_observations",
-           "surface_markers", "example_poses", "example_truth", "write_example_observations", "parameter_selection", "write_fitted_scene", "fitted_scene_document", "DEFAULT_BOUNDS"]
+           "surface_markers", "example_poses", "example_truth", "write_example_observations", "parameter_selection", "write_fitted_scene", "fitted_scene_document", "DEFAULT_BOUNDS",
+           "ClosedLoop"]
 
 #: Default bounds of each kind of parameter (SI). Poisson's ratio stays below 0.49: the
 #: compressible neo-Hookean material locks up towards 0.5.
@@ -144,6 +147,10 @@ class PoseObservations:
     bindings: list                    #: MarkerBinding per marker
     measured: np.ndarray              #: (k, 3) m, robot base frame
     lines: list = field(default_factory=list)  #: the file line of each marker (for reports)
+    #: (n, 3) m: the equilibrium the object was on when observed (e.g. a controller's published
+    #: x), which the fit's pose starts from, so it follows that branch; None: solved from the
+    #: reference configuration
+    start_x: np.ndarray | None = None
 
 
 @dataclass
@@ -388,12 +395,19 @@ def write_example_observations(path) -> Observations:
     return obs
 
 
-def _pose_scene(core, parameters, theta, name: str):
+def _pose_scene(core, parameters, theta, name: str, start_x=None):
     """A twin of ``core`` with ``parameters``, solved at ``theta`` from its reference equilibrium
     (at theta0, Newton warm-started there, continuation if it fails): every pose from the same
     start, so the synthetic observations and the fit find the same branch where x(theta) has
-    several (a pose reached from another pose may sit on another)."""
+    several (a pose reached from another pose may sit on another). With ``start_x`` (the
+    equilibrium observed there), Newton starts from it instead: the branch the object was on."""
     c = core.twin()
+    if start_x is not None:
+        _check_solved(c.set_parameters(parameters), "the parameters")
+        _check_solved(c.solve_from_guess(np.asarray(theta, dtype=np.float64),
+                                         np.ascontiguousarray(start_x, dtype=np.float64).reshape(-1, 3)),
+                      f"pose {name!r} from the equilibrium it was observed on")
+        return c
     _check_solved(c.solve_reference(), "the reference configuration")
     _check_solved(c.set_parameters(parameters), "the parameters at the reference configuration")
     _check_solved(c.solve(np.asarray(theta, dtype=np.float64)), f"pose {name!r}")
@@ -543,7 +557,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
     u = np.clip([t.to_u(p_full[i]) for t, i in zip(transforms, index)], lo, hi)
     # one scene per pose, each staying at its configuration while the parameters move
     start = params_from(u)
-    cores = [_pose_scene(core0, start, pose.theta, pose.name) for pose in observations.poses]
+    cores = [_pose_scene(core0, start, pose.theta, pose.name, pose.start_x) for pose in observations.poses]
     solves0 = sum(c.statics_solves for c in cores)
 
     def residuals():
@@ -739,3 +753,98 @@ def write_fitted_scene(path, scene, result: CalibrationResult, source: str = "")
     # grip node lists on one line each: a scene file stays readable
     text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=120)
     Path(path).write_text("\n".join(head) + "\n" + text)
+
+
+# --- the closed loop --------------------------------------------------------------------------
+
+class ClosedLoop:
+    """Sim-to-real correction while a controller shapes the object: marker positions of the real
+    object, measured with the robot at known joints (motion capture, a depth pipeline), are fed
+    to :meth:`observe` from any thread; each call refits the parameters named by ``fit`` to the
+    observations kept so far and hands them to the controller, which re-solves the object where
+    the robot is under them and re-targets, so the real object ends up shaped by a model that
+    matches it::
+
+        ctl = pliant.control.Controller(scene)
+        loop = pliant.calibrate.ClosedLoop(ctl, fit=("E",))
+        with ctl:
+            ctl.set_target(node, target)
+            ...
+            result = loop.observe(theta_measured, markers, positions)   # a CalibrationResult
+
+    ``controller`` is a :class:`pliant.control.Controller` or a :class:`pliant.gui.ShapingSession`
+    (anything with ``set_parameters``, ``published_twin`` and ``state``). The fits run on scenes
+    of their own (twins of the published state), in the calling thread, while the controller goes
+    on. Each pose starts from the equilibrium the model had there when observed (the published x,
+    when the observed joints are within ``match`` rad of the published ones, or ``x`` if given;
+    else from the reference configuration), so the fit follows the branch the robot moved the
+    object along. The ``keep`` latest poses are kept. A fit that fails (statics at a pose) raises,
+    and neither the observation nor new parameters are kept.
+    """
+
+    def __init__(self, controller, fit=("E",), bounds: dict | None = None, keep: int = 8, match: float = 0.02,
+                 warn: bool = True) -> None:
+        if int(keep) < 1:
+            raise ValueError(f"ClosedLoop: keep must be at least 1, got {keep}")
+        if not float(match) >= 0:
+            raise ValueError(f"ClosedLoop: match must be a non-negative number of radians, got {match}")
+        self.controller = controller
+        self.fit = tuple(fit)
+        self.bounds = bounds
+        self.keep = int(keep)
+        self.match = float(match)
+        self.warn = bool(warn)
+        self._model = controller.published_twin()  # the fits' scene: the controller owns its own
+        parameter_selection(self._model, self.fit)  # names checked now, not at the first observation
+        self._nq = len(np.asarray(self._model.theta))
+        self._poses: list[PoseObservations] = []
+        self._count = 0
+        self._lock = threading.Lock()
+        #: every fit made, oldest first
+        self.results: list[CalibrationResult] = []
+
+    @property
+    def parameters(self) -> SceneParameters:
+        """The parameters of the last fit (the scene's, before any)."""
+        return self._model.parameters
+
+    @property
+    def poses(self) -> list:
+        """The observations kept (PoseObservations, oldest first)."""
+        return list(self._poses)
+
+    def _published(self):
+        state = self.controller.state
+        return state() if callable(state) else state
+
+    def observe(self, theta, markers, measured, x=None, name: str | None = None) -> CalibrationResult:
+        """Add the markers (MarkerBinding list) measured at ``measured`` ((k, 3) m, robot base
+        frame) with the robot at ``theta`` (rad), refit, and hand the fitted parameters to the
+        controller. Returns the fit."""
+        theta = np.asarray(theta, dtype=np.float64).reshape(-1)
+        measured = np.asarray(measured, dtype=np.float64)
+        markers = list(markers)
+        if theta.size != self._nq or not np.all(np.isfinite(theta)):
+            raise ValueError(f"ClosedLoop.observe: theta must be {self._nq} finite joint angles (rad), got {theta.size}")
+        if not markers or not all(isinstance(m, MarkerBinding) for m in markers):
+            raise ValueError("ClosedLoop.observe: markers must be a non-empty list of MarkerBinding")
+        if measured.shape != (len(markers), 3) or not np.all(np.isfinite(measured)):
+            raise ValueError(f"ClosedLoop.observe: measured must be ({len(markers)}, 3) finite positions (m), "
+                             f"got shape {measured.shape}")
+        if x is None:
+            published = self._published()
+            if len(published.theta) == theta.size and np.max(np.abs(published.theta - theta)) <= self.match:
+                x = np.asarray(published.x).reshape(-1, 3)
+        with self._lock:
+            self._count += 1
+            pose = PoseObservations(name or f"observation{self._count}", theta,
+                                    [f"m{k:02d}" for k in range(len(markers))], markers, measured,
+                                    start_x=None if x is None else np.array(x, dtype=np.float64).reshape(-1, 3))
+            poses = (self._poses + [pose])[-self.keep:]
+            result = calibrate(types.SimpleNamespace(core=self._model), Observations(poses), fit=self.fit,
+                               bounds=self.bounds, warn=self.warn)
+            _check_solved(self._model.set_parameters(result.parameters), "the fitted parameters")
+            self.controller.set_parameters(result.parameters)
+            self._poses = poses
+            self.results.append(result)
+        return result

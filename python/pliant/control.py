@@ -426,6 +426,27 @@ class Controller:
                                np.ascontiguousarray(x, dtype=np.float64).reshape(-1), nodes, pts, curve)
             self._targets = {int(k): p.copy() for k, p in zip(nodes, pts)}
 
+    def set_parameters(self, parameters: SceneParameters) -> None:
+        """New model parameters (material, grip stiffness, grip offsets; e.g. fitted to the real
+        object by :class:`pliant.calibrate.ClosedLoop`), applied between iterations: the object
+        is re-solved at the published joints under them, from the equilibrium it is on there, and
+        the optimizer restarts from that state on the same targets. ``state.parameters_version``
+        counts the updates applied (it reaches :attr:`parameters_staged`); an update the object
+        has no equilibrium under is refused, ``state.parameters_error`` saying why, and the
+        previous parameters kept. ValueError for invalid parameters."""
+        self._core.set_parameters(parameters)
+
+    @property
+    def parameters_staged(self) -> int:
+        """Parameter updates handed to the controller so far."""
+        return self._core.parameters_staged
+
+    def published_twin(self, timeout: float = 30.0):
+        """An independent scene (``pliant._core`` ShapeScene) at the published state: joints, the
+        equilibrium there and the parameters in use. Made by the controller's thread between
+        iterations, so it is safe while the controller runs (work beside it, e.g. a fit)."""
+        return self._core.published_twin(float(timeout))
+
     @property
     def state(self):
         """The latest published ControllerState (theta, goal, x, error, status, ...); ``error``

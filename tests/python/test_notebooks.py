@@ -87,6 +87,10 @@ EXPECTED = {
         # rms residual per iteration; each of the 60 observations' residual before and after
         [lines(None), {"lines": [], "scatters": [60, 60]}],
     ],
+    "closed_loop.ipynb": [
+        # the real bar's and the model's target error per round; the model's E per round, the truth
+        [lines(4, 4), lines(4, 2)],
+    ],
     "custom_objective.ipynb": [
         [lines(None, None)],  # objective per iteration, L-BFGS and Gauss-Newton
         # start, two results, their centroid heights, the start's, the node target

@@ -216,9 +216,52 @@ void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, Cons
   wake_cv_.notify_all();
 }
 
-bool InteractiveController::apply_pending(std::optional<Restore>& restore) {
+void InteractiveController::set_parameters(const SceneParameters& parameters) {
+  parameters.validate();
+  PLIANT_CHECK_SIZE(static_cast<Index>(parameters.grip_offsets.size()), static_cast<Index>(scene_->grips().grips().size()),
+                    "InteractiveController.set_parameters: number of grip offsets (one per grip)");
+  std::lock_guard<std::mutex> lock(staged_mutex_);
+  staged_parameters_ = parameters;
+  ++staged_parameters_version_;
+  ++staged_version_;  // a change like an edit: a long step gives way to it, and it wakes the thread
+  wake_cv_.notify_all();
+}
+
+std::unique_ptr<ShapeScene> InteractiveController::published_twin(double timeout) {
+  std::future<std::unique_ptr<ShapeScene>> answer;
+  {
+    std::lock_guard<std::mutex> lock(staged_mutex_);
+    // not running: the path's scene is the published state until stop() copies it into the scene
+    if (!running_.load()) return (path_scene_ && path_scene_->solved() ? *path_scene_ : *scene_).twin();
+    twin_requests_.emplace_back();
+    answer = twin_requests_.back().get_future();
+  }
+  wake_cv_.notify_all();
+  if (answer.wait_for(std::chrono::duration<double>(timeout)) != std::future_status::ready)
+    throw std::runtime_error("InteractiveController.published_twin: the controller did not answer within " +
+                             std::to_string(timeout) + " s");
+  return answer.get();  // rethrows what the thread set (it stopped, or failed)
+}
+
+void InteractiveController::serve_twin_requests(const ShapeScene* published) {
+  std::vector<std::promise<std::unique_ptr<ShapeScene>>> requests;
+  {
+    std::lock_guard<std::mutex> lock(staged_mutex_);
+    requests.swap(twin_requests_);
+  }
+  for (auto& r : requests) {
+    if (published != nullptr)
+      r.set_value(published->twin());
+    else
+      r.set_exception(std::make_exception_ptr(std::runtime_error("InteractiveController.published_twin: the controller stopped")));
+  }
+}
+
+bool InteractiveController::apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters) {
   std::lock_guard<std::mutex> lock(staged_mutex_);
   if (staged_version_ == applied_version_) return false;
+  parameters = std::move(staged_parameters_);
+  staged_parameters_.reset();
   VecXi nodes(static_cast<Index>(staged_targets_.size()));
   MatX3 targets(static_cast<Index>(staged_targets_.size()), 3);
   Index k = 0;
@@ -527,6 +570,9 @@ void InteractiveController::run() {
     bool parked = false;     // restoring a state: the optimizer waits for the path to get there
     bool checked = false;    // the branch check of the current arrival was made
     long iterations = 0, interrupted = 0, snaps = 0, path_failures = 0, retraced = 0, unplanned = 0;
+    long parameter_updates = 0;
+    std::string parameters_error;
+    bool resync = false;  // the scenes' state changed under the optimizer (new parameters)
     double last_snap_time = -1.0, last_snap_size = 0.0;
     // points of the published path, to retrace on a restore
     std::vector<VecX> crumbs{path.position()};
@@ -582,8 +628,33 @@ void InteractiveController::run() {
     };
 
     while (!stop_requested_.load()) {
+      serve_twin_requests(path_scene_.get());
       std::optional<Restore> restore;
-      const bool changed = apply_pending(restore);
+      std::optional<SceneParameters> parameters;
+      const bool changed = apply_pending(restore, parameters);
+      if (parameters) {
+        // the object re-solved where the robot is, from the equilibrium it is on there; the
+        // optimizer then goes on from that state (below: it is outside the optimizer's iterates)
+        const SceneParameters before = path_scene_->parameters();
+        const StaticsSummary s = path_scene_->set_parameters(*parameters);
+        std::string refused;
+        if (s.converged()) {
+          scene_->set_state(path_scene_->theta(), path_scene_->positions());
+          const StaticsSummary t = scene_->set_parameters(*parameters);  // already balanced: no Newton step
+          if (!t.converged()) {
+            path_scene_->set_parameters(before);
+            refused = "the optimizer's scene found no equilibrium under them: " + t.brief_report();
+          }
+        } else {
+          refused = "no equilibrium at the published joints under them: " + s.brief_report();
+        }
+        if (refused.empty()) {
+          ++parameter_updates;
+          margin_due = true;
+          resync = started;  // the optimizer restarts from the published state
+        }
+        parameters_error = refused;
+      }
       fired = false;
       step_started = clock.seconds();
       if (changed) abandon_plan();  // whatever is planned is for targets that are gone
@@ -608,12 +679,13 @@ void InteractiveController::run() {
           bound_to_path();
           const VecX& here = opt->theta();
           const bool inside = started && here == problem.clamp(here);
-          if (started && !inside) {
+          if (resync || (started && !inside)) {
             sync_to_path();  // e.g. an edit while a restore was on its way: go on from the robot
           } else {
             started = started ? opt->refresh(problem) : opt->start(problem, scene_->theta());
           }
         }
+        resync = false;
         if (!started && fired) continue;  // try again with what is staged now (or stop)
         if (!started) throw std::runtime_error("statics failed at the controller's configuration");
         opt->reset_memory();
@@ -724,6 +796,8 @@ void InteractiveController::run() {
       s.retraced_returns = retraced;
       s.unplanned_returns = unplanned;
       s.planning = planning.valid();
+      s.parameters_version = parameter_updates;
+      s.parameters_error = parameters_error;
       const bool settled = done && !parked && arrived && checked;
       if (!settled) {
         s.status = ControlStatus::WORKING;
@@ -749,7 +823,7 @@ void InteractiveController::run() {
         const double pause = settled ? options_.idle_wait : dt / options_.clock_rate;
         std::unique_lock<std::mutex> lock(staged_mutex_);
         wake_cv_.wait_for(lock, std::chrono::duration<double>(pause),
-                          [&] { return stop_requested_.load() || staged_version_ != applied_version_; });
+                          [&] { return stop_requested_.load() || staged_version_ != applied_version_ || !twin_requests_.empty(); });
       }
     }
   } catch (const std::exception& e) {
@@ -765,6 +839,7 @@ void InteractiveController::run() {
     std::lock_guard<std::mutex> lock(state_mutex_);  // no lost wake-up for wait_settled
     running_ = false;
   }
+  serve_twin_requests(path_scene_.get());  // requests made before it stopped
   state_cv_.notify_all();
 }
 

@@ -7,16 +7,19 @@
 #include <pliant/control/joint_path.hpp>
 #include <pliant/control/node_targets.hpp>
 #include <pliant/control/optimizer.hpp>
+#include <pliant/control/scene_parameters.hpp>
 #include <pliant/control/smoothness.hpp>
 
 #include <atomic>
 #include <condition_variable>
 #include <functional>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <vector>
 
 namespace pliant {
 
@@ -127,6 +130,12 @@ struct ControllerState {
   /// was taken, and the object ends on another equilibrium (counted as a snap-through too).
   long unplanned_returns = 0;
   bool planning = false;      ///< a restore's way back is being planned (the path holds meanwhile)
+  /// Model parameter updates applied (set_parameters); the published x is the equilibrium
+  /// under the parameters of that many updates.
+  long parameters_version = 0;
+  /// Why the last parameter update was refused (no equilibrium at the published joints under
+  /// them; the previous parameters were kept), empty when it was applied.
+  std::string parameters_error;
 };
 
 /// Interactive shape control (the GUI's engine): owns a thread that runs optimizer steps on the
@@ -188,6 +197,25 @@ class InteractiveController {
   void restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes, ConstRef<MatX3> targets,
                ConstRef<MatX3> centerline);
 
+  /// Change the scene's model parameters (material, grip stiffness, grip offsets: e.g. fitted to
+  /// observations of the real object while the controller runs, pliant.calibrate.ClosedLoop).
+  /// Applied between iterations: the object is re-solved at the published joints under them
+  /// (from its equilibrium there, so on the branch the real object is on), then the optimizer
+  /// restarts from that state on the same targets. state().parameters_version counts the updates
+  /// applied; one the object has no equilibrium under is refused (state().parameters_error) and
+  /// the previous parameters kept. Undo states saved before an update are equilibria of the old
+  /// model: a restore then lands where the new model puts the object at their joints.
+  /// @throws std::invalid_argument for invalid parameters or a wrong number of grip offsets.
+  void set_parameters(const SceneParameters& parameters);
+  /// Updates staged so far (state().parameters_version reaches it once all are applied).
+  long parameters_staged() const { return staged_parameters_version_.load(); }
+  /// An independent scene at the published state (joints, the equilibrium there, the parameters
+  /// in use), safe while the controller runs: its thread makes it between iterations (waiting for
+  /// a running step to end, at most `timeout` s). For work beside the controller, e.g. fitting
+  /// parameters to observations of the real object. Not running: a twin of the scene.
+  /// @throws std::runtime_error when the thread does not answer within timeout or has failed.
+  std::unique_ptr<ShapeScene> published_twin(double timeout = 30.0);
+
   /// The latest published state (a copy; safe from any thread).
   ControllerState state() const;
   /// (time, error, objective) of every published sample while not idle since start().
@@ -211,8 +239,10 @@ class InteractiveController {
     VecX theta, x;
   };
   void run();
-  bool apply_pending(std::optional<Restore>& restore);  // thread side: staged targets into the objective
+  // thread side: staged targets into the objective; staged parameters handed out
+  bool apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters);
   bool has_targets() const;
+  void serve_twin_requests(const ShapeScene* published);  // thread side: answer published_twin()
   void classify(ControllerState& s, const VecX& theta, bool path_blocked) const;
   std::shared_ptr<ShapeScene> scene_;
   std::unique_ptr<ShapeScene> path_scene_;
@@ -229,6 +259,10 @@ class InteractiveController {
   bool staged_centerline_set_ = false;
   MatX3 staged_centerline_;
   std::optional<Restore> staged_restore_;
+  std::optional<SceneParameters> staged_parameters_;
+  // published_twin() requests, served by the thread between iterations
+  std::vector<std::promise<std::unique_ptr<ShapeScene>>> twin_requests_;
+  std::atomic<long> staged_parameters_version_{0};
   std::atomic<long> staged_version_{0};
   long applied_version_ = -1;
 

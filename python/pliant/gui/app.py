@@ -369,6 +369,13 @@ class GuiApp:
         busy = "restarting the optimizer…" if self.session.switching else st.status_text
         lines = [f"error **{err}** · {busy} · {st.iterations} iterations, {st.statics_solves} solves",
                  self._stability_text(st)]
+        if st.parameters_version:  # a closed loop (pliant.calibrate.ClosedLoop) corrected the model
+            p = self.session.parameters
+            lines.append(f"model corrected {st.parameters_version}× from observations"
+                         + (f": E {p.material.youngs_modulus / 1e3:.2f} kPa, ν {p.material.poisson_ratio:.3f}"
+                            if p is not None else ""))
+        if st.parameters_error:
+            lines.append(f"⚠ model update refused: {st.parameters_error}")
         link = self.stream.status()
         if link["active"]:  # the streaming tab may be hidden: say here that the robot is driven
             lines.append("streaming: " + ", ".join(f"{arm} {state}" for arm, state in link["arms"].items()))

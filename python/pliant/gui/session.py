@@ -114,6 +114,7 @@ class ShapingSession:
         self._control_points: np.ndarray | None = None
         self._num_control_points = max(2, int(num_control_points))
         self._switching: threading.Thread | None = None
+        self._parameters = None  # the last model parameters set (kept across controllers)
         self._error: str | None = None
         self._dead: str | None = None
         self.trace = Trace()
@@ -129,6 +130,8 @@ class ShapingSession:
 
     def _push_to(self, ctl: control.Controller) -> None:
         """Give a controller everything the user asked for (called with the lock held)."""
+        if self._parameters is not None:  # already in the scene, unless the old one stopped first
+            ctl.set_parameters(self._parameters)
         nodes = np.fromiter(self._targets.keys(), dtype=np.int64, count=len(self._targets))
         pts = np.array([self._targets[int(n)] for n in nodes]).reshape(-1, 3)
         ctl.set_targets(nodes, pts)
@@ -214,6 +217,23 @@ class ShapingSession:
         if t is not None:
             t.join()
         self._ctl.stop()
+
+    def set_parameters(self, parameters) -> None:
+        """New model parameters (e.g. fitted by :class:`pliant.calibrate.ClosedLoop`): the
+        controller re-solves the object where the robot is and re-targets (see
+        :meth:`pliant.control.Controller.set_parameters`); kept when the optimizer is switched."""
+        with self._lock:
+            self._ctl.set_parameters(parameters)
+            self._parameters = parameters
+
+    @property
+    def parameters(self):
+        """The model parameters last set with :meth:`set_parameters` (None: the scene's own)."""
+        return self._parameters
+
+    def published_twin(self, timeout: float = 30.0):
+        """An independent scene at the published state (see :meth:`pliant.control.Controller.published_twin`)."""
+        return self._ctl.published_twin(timeout)
 
     # --- reading ------------------------------------------------------------------------------
     def state(self):

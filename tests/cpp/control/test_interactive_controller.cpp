@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <thread>
@@ -348,6 +349,81 @@ TEST(InteractiveController, AControllerMadeWhileAnotherRunsStartsWhereThatOneSto
   EXPECT_TRUE(second.wait_settled(20.0));
   EXPECT_LE(second.state().error, opt.target_tolerance);
   second.stop();
+}
+
+// wait until the controller's published state satisfies `done` (true) or `seconds` pass (false)
+template <class Done>
+bool wait_for_state(const InteractiveController& ctl, double seconds, Done done) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < end) {
+    if (done(ctl.state())) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  return false;
+}
+
+TEST(InteractiveController, NewParametersResolveTheObjectWhereTheRobotIsAndItRetargets) {
+  auto scene = bar_scene();
+  const SceneParameters model = scene->parameters();
+  SceneParameters softer = model;
+  softer.material.youngs_modulus *= 0.5;  // the real foam, say, half as stiff: it sags more
+  std::atomic<bool> fail_path{false};
+  InteractiveController ctl(scene, {}, nullptr, gauss_newton_options());
+  ctl.set_path_fault([&fail_path](const VecX&) { return fail_path.load(); });
+  const Lifted l = lift_and_settle(ctl, *scene);
+  ASSERT_EQ(l.a.status, ControlStatus::CONVERGED) << l.a.status_text;
+  EXPECT_EQ(l.a.parameters_version, 0);
+
+  ctl.set_parameters(softer);
+  EXPECT_EQ(ctl.parameters_staged(), 1);
+  // first the object re-solved where the robot is: the same joints, the softer bar's sag
+  ControllerState first;
+  ASSERT_TRUE(wait_for_state(ctl, 10.0, [&](const ControllerState& s) {
+    first = s;
+    return s.parameters_version == 1;
+  }));
+  EXPECT_TRUE(first.parameters_error.empty()) << first.parameters_error;
+  EXPECT_LT((first.theta - l.a.theta).cwiseAbs().maxCoeff(), 0.021);  // at most one continuation piece on
+  EXPECT_GT(max_node_distance(first.x, l.a.x), 5e-4);
+  // then the optimizer re-targets under the new model and meets the target again
+  const ControllerState last = sample_until_settled(ctl, 30.0).samples.back();
+  EXPECT_EQ(last.status, ControlStatus::CONVERGED) << last.status_text;
+  EXPECT_EQ(last.parameters_version, 1);
+  EXPECT_GT((last.theta - l.a.theta).cwiseAbs().maxCoeff(), 1e-3);  // the robot moved to make up for it
+  auto check = scene->twin();  // the published x balances the softer bar's forces
+  ASSERT_TRUE(check->set_parameters(softer).converged());
+  check->set_state(last.theta, last.x);
+  ASSERT_TRUE(check->solve(last.theta).converged());
+  EXPECT_LT(max_node_distance(check->positions(), last.x), 1e-6);
+  // a scene at the published state, made while the controller runs (e.g. for the next fit)
+  const auto published = ctl.published_twin();
+  EXPECT_EQ(published->theta(), last.theta);
+  EXPECT_LT(max_node_distance(published->positions(), last.x), 1e-12);
+  EXPECT_EQ(published->parameters().material.youngs_modulus, softer.material.youngs_modulus);
+
+  // parameters the object has no equilibrium under (here: statics along the path made to fail)
+  // are refused with a reason, and the previous ones kept
+  fail_path = true;
+  SceneParameters stiffer = model;
+  stiffer.material.youngs_modulus *= 3.0;
+  ctl.set_parameters(stiffer);
+  ASSERT_TRUE(wait_for_state(ctl, 10.0, [](const ControllerState& s) { return !s.parameters_error.empty(); }));
+  const ControllerState refused = ctl.state();
+  EXPECT_EQ(refused.parameters_version, 1);
+  EXPECT_NE(refused.parameters_error.find("no equilibrium at the published joints"), std::string::npos)
+      << refused.parameters_error;
+  EXPECT_LT(max_node_distance(refused.x, last.x), 1e-9);
+  fail_path = false;
+
+  SceneParameters bad = model;
+  bad.grip_offsets.pop_back();
+  EXPECT_THROW(ctl.set_parameters(bad), std::invalid_argument);
+  bad = model;
+  bad.material.youngs_modulus = -1.0;
+  EXPECT_THROW(ctl.set_parameters(bad), std::invalid_argument);
+  ctl.stop();
+  EXPECT_LT(max_node_distance(scene->positions(), ctl.state().x), 1e-12);
+  EXPECT_EQ(ctl.published_twin()->theta(), scene->theta());  // stopped: a twin of the scene
 }
 
 TEST(InteractiveController, RejectsBadOptionsByName) {
