@@ -43,6 +43,10 @@ def wait_for(predicate, timeout=30.0):
     return predicate()
 
 
+def left_of_panel(img):
+    return img[:, : int(0.6 * img.shape[1])]
+
+
 def grey_pixels(img):
     return int(np.sum((np.ptp(img, axis=2) < 0.04) & (img.mean(axis=2) > 0.3) & (img.mean(axis=2) < 0.93)))
 
@@ -73,12 +77,17 @@ def test_community_yumi_is_drawn_from_its_meshes():
                     "() => [...document.querySelectorAll('canvas')].some(c => c.width > 0 && c.height > 0)",
                     timeout=60000)
                 assert wait_for(lambda: len(app.server.get_clients()) == 1)
+
+                def shot():  # swiftshader draws the meshes in software: slow on a loaded machine
+                    return matplotlib.image.imread(io.BytesIO(page.screenshot(timeout=120000)), format="png")[..., :3]
+
                 time.sleep(3.0)  # the meshes arrive and the first frames are drawn
-                # swiftshader draws the 21 meshes in software: slow on a loaded machine
-                img = matplotlib.image.imread(io.BytesIO(page.screenshot(timeout=120000)), format="png")[..., :3]
+                if label == "community":  # 21 meshes: on a loaded machine they take longer to arrive
+                    wait_for(lambda: grey_pixels(left_of_panel(shot())) > 5000, 90.0)
+                img = shot()
                 browser.close()
             assert not errors, errors
-            shots[label] = img[:, : int(0.6 * img.shape[1])]  # left of the panel
+            shots[label] = left_of_panel(img)
         finally:
             app.close()
     community, own = grey_pixels(shots["community"]), grey_pixels(shots["pliant"])
