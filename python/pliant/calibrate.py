@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import threading
 import time
 import types
@@ -47,6 +46,7 @@ import numpy as np
 
 from .control import SceneParameters
 from .mesh import nearest_surface_point
+from .scene_file import scene_document
 
 __all__ = ["MarkerBinding", "PoseObservations", "Observations", "ObservationFileError", "CalibrationResult",
            "CalibrationWarning", "calibrate", "read_observations", "write_observations", "synthetic_observations",
@@ -669,73 +669,11 @@ def _unidentifiable(J: np.ndarray, names: list) -> list:
 
 # --- the fitted scene as a scene file ----------------------------------------------------------------
 
-def _rotation_deg(R: np.ndarray) -> list:
-    """Angles (deg) about x, then y, then z (fixed axes) with R = Rz Ry Rx: the scene file's rotation_deg."""
-    ry = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-    rx = math.atan2(R[2, 1], R[2, 2])
-    rz = math.atan2(R[1, 0], R[0, 0])
-    return [math.degrees(a) for a in (rx, ry, rz)]
-
-
-def _relative(path, to_folder) -> str:
-    try:
-        return os.path.relpath(os.path.abspath(path), os.path.abspath(to_folder))
-    except ValueError:  # another drive
-        return os.path.abspath(path)
-
-
-def _material_dict(parameters) -> dict:
-    m = parameters.material
-    return {"youngs_modulus": float(m.youngs_modulus), "poisson_ratio": float(m.poisson_ratio),
-            "density": float(m.density)}
-
-
 def fitted_scene_document(scene, parameters, out_path) -> dict:
-    """The scene file (as a dict) of ``scene`` with ``parameters``: for a scene read from a file,
-    that file with its material, stiffness and grip offsets replaced (paths made relative to
-    ``out_path``'s folder); for the shipped bar and frame, a scene file that builds them."""
-    import yaml
-
-    folder = Path(out_path).parent
-    offsets = [np.asarray(o, dtype=float) for o in parameters.grip_offsets]
-    grip_names = list(scene.core.grip_names())
-    source = scene.info.get("file")
-    if source:
-        doc = yaml.safe_load(Path(source).read_text())
-        base = Path(source).parent
-        obj = doc["object"]
-        obj["mesh"] = _relative(base / obj["mesh"], folder)
-        if isinstance(doc.get("robot"), dict):
-            for key in ("urdf", "collision_spheres"):
-                if key in doc["robot"]:
-                    doc["robot"][key] = _relative(base / doc["robot"][key], folder)
-        obj["material"] = _material_dict(parameters)
-        for name, o in zip(grip_names, offsets):
-            doc["grips"][name]["offset"] = [float(v) for v in o]
-        doc["stiffness"] = float(parameters.grip_stiffness)
-        return doc
-    if "mesh_file" not in scene.info or "placement" not in scene.info:
-        raise ValueError(f"calibrate: scene {scene.name!r} was not built from a mesh file pliant can name; "
-                         "write its scene file (pliant.scene_file) and calibrate that")
-    R, t = scene.info["placement"]
-    theta0 = np.asarray(scene.core.theta0)
-    named = [k for k, q in scene.robot.configurations.items() if np.array_equal(np.asarray(q), theta0)]
-    links = scene.core.grip_links()
-    return {
-        "name": f"{scene.name}_calibrated",
-        "robot": "yumi",
-        "theta0": named[0] if named else [float(v) for v in np.degrees(theta0)],
-        "object": {
-            "mesh": _relative(scene.info["mesh_file"], folder),
-            "placement": {"position": [float(v) for v in t], "rotation_deg": _rotation_deg(np.asarray(R))},
-            "material": _material_dict(parameters),
-        },
-        "grips": {name: {"link": scene.robot.link_names[link], "nodes": [int(n) for n in nodes],
-                         "offset": [float(v) for v in o]}
-                  for name, link, nodes, o in zip(grip_names, links, scene.core.grip_node_sets(), offsets)},
-        "stiffness": float(parameters.grip_stiffness),
-        "gravity": [float(v) for v in scene.gravity],
-    }
+    """The scene file (as a dict) of ``scene`` with ``parameters`` (see
+    :func:`pliant.scene_file.scene_document`)."""
+    return scene_document(scene, out_path, parameters=parameters,
+                          name=None if scene.info.get("file") else f"{scene.name}_calibrated")
 
 
 def write_fitted_scene(path, scene, result: CalibrationResult, source: str = "") -> None:

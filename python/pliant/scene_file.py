@@ -35,6 +35,8 @@ grips both hold, a theta0 outside the limits.
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -211,6 +213,18 @@ def _placed_mesh(path, items, robot, theta0, specs):
     return place_mesh(local, rotation, position), None
 
 
+def region_gaps(points, link_pose, region) -> np.ndarray:
+    """Distance (m) of each point ((n, 3), base frame) outside a grip region given in a link's
+    frame (``link_pose``, 4 x 4): ``("box", center, size)`` or ``("sphere", center, radius)``;
+    0 inside."""
+    local = (np.asarray(points) - link_pose[:3, 3]) @ link_pose[:3, :3]  # in the link's frame
+    if region[0] == "box":
+        _, center, size = region
+        return np.linalg.norm(np.maximum(np.abs(local - center) - np.asarray(size) / 2, 0.0), axis=1)
+    _, center, radius = region
+    return np.maximum(np.linalg.norm(local - center, axis=1) - radius, 0.0)
+
+
 def _grip_nodes(path, specs, robot, theta0, mesh) -> list:
     """(name, link, nodes) per grip; a region that selects nothing, or a node two grips share, is an error."""
     X = mesh.rest_positions
@@ -223,15 +237,7 @@ def _grip_nodes(path, specs, robot, theta0, mesh) -> list:
                 _err(path, knode, f"grip {name!r}: node {int(bad[0])} outside the mesh's {mesh.num_nodes} nodes")
             nodes = np.unique(region)
         else:
-            T = poses[robot.link_index(link)]
-            local = (X - T[:3, 3]) @ T[:3, :3]  # node positions in the link's frame
-            if kind == "box":
-                _, center, size = region
-                outside = np.maximum(np.abs(local - center) - size / 2, 0.0)
-                gap = np.linalg.norm(outside, axis=1)
-            else:
-                _, center, radius = region
-                gap = np.maximum(np.linalg.norm(local - center, axis=1) - radius, 0.0)
+            gap = region_gaps(X, poses[robot.link_index(link)], region)
             nodes = np.flatnonzero(gap == 0.0)
             if nodes.size == 0:
                 _err(path, knode, f"grip {name!r}: its {kind} selects no node of the object (the nearest node is "
@@ -289,3 +295,89 @@ def read_scene_file(path) -> SceneDescription:
         info.update(length=length, stations=max(3, int(round(length / 0.012)) + 1))
     offsets = [spec[5] for spec in specs]
     return SceneDescription(path, name, robot, theta0, mesh, material, grips, gravity, stiffness, axis, info, offsets)
+
+
+# --- writing ------------------------------------------------------------------------------
+
+def _rotation_deg(R: np.ndarray) -> list:
+    """Angles (deg) about x, then y, then z (fixed axes) with R = Rz Ry Rx: the scene file's rotation_deg."""
+    ry = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+    rx = math.atan2(R[2, 1], R[2, 2])
+    rz = math.atan2(R[1, 0], R[0, 0])
+    return [math.degrees(a) for a in (rx, ry, rz)]
+
+
+def _relative(path, to_folder) -> str:
+    try:
+        return os.path.relpath(os.path.abspath(path), os.path.abspath(to_folder))
+    except ValueError:  # another drive
+        return os.path.abspath(path)
+
+
+def _material_dict(parameters) -> dict:
+    m = parameters.material
+    return {"youngs_modulus": float(m.youngs_modulus), "poisson_ratio": float(m.poisson_ratio),
+            "density": float(m.density)}
+
+
+def scene_document(scene, out_path, parameters=None, grips: dict | None = None, name: str | None = None) -> dict:
+    """The scene file (as a dict, to be written at ``out_path``) of a :class:`pliant.scenes.Scene`:
+    for a scene read from a file, that file (paths made relative to ``out_path``'s folder); for
+    the shipped bar and frame, a scene file that builds them. The material, stiffness and grip
+    offsets are ``parameters`` (default: the scene's); ``grips`` (name -> region, e.g.
+    ``{"box": {"center": [...], "size": [...]}}`` in the grip link's frame) replaces the regions
+    of the grips it names."""
+    import yaml
+
+    parameters = scene.core.parameters if parameters is None else parameters
+    grips = grips or {}
+    unknown = [g for g in grips if g not in list(scene.core.grip_names())]
+    if unknown:
+        raise ValueError(f"scene_document: the scene has no grip {unknown[0]!r} ({', '.join(scene.core.grip_names())})")
+
+    folder = Path(out_path).parent
+    offsets = [np.asarray(o, dtype=float) for o in parameters.grip_offsets]
+    grip_names = list(scene.core.grip_names())
+    source = scene.info.get("file")
+    if source:
+        doc = yaml.safe_load(Path(source).read_text())
+        base = Path(source).parent
+        obj = doc["object"]
+        obj["mesh"] = _relative(base / obj["mesh"], folder)
+        if isinstance(doc.get("robot"), dict):
+            for key in ("urdf", "collision_spheres"):
+                if key in doc["robot"]:
+                    doc["robot"][key] = _relative(base / doc["robot"][key], folder)
+        obj["material"] = _material_dict(parameters)
+        for name, o in zip(grip_names, offsets):
+            g = doc["grips"][name]
+            if name in grips:
+                g = doc["grips"][name] = {"link": g["link"], **grips[name]}
+            g["offset"] = [float(v) for v in o]
+        doc["stiffness"] = float(parameters.grip_stiffness)
+        if name:
+            doc["name"] = name
+        return doc
+    if "mesh_file" not in scene.info or "placement" not in scene.info:
+        raise ValueError(f"scene {scene.name!r} was not built from a mesh file pliant can name; "
+                         "write its scene file (pliant.scene_file) by hand")
+    R, t = scene.info["placement"]
+    theta0 = np.asarray(scene.core.theta0)
+    named = [k for k, q in scene.robot.configurations.items() if np.array_equal(np.asarray(q), theta0)]
+    links = scene.core.grip_links()
+    return {
+        "name": name or scene.name,
+        "robot": "yumi",
+        "theta0": named[0] if named else [float(v) for v in np.degrees(theta0)],
+        "object": {
+            "mesh": _relative(scene.info["mesh_file"], folder),
+            "placement": {"position": [float(v) for v in t], "rotation_deg": _rotation_deg(np.asarray(R))},
+            "material": _material_dict(parameters),
+        },
+        "grips": {name: {"link": scene.robot.link_names[link],
+                         **(grips[name] if name in grips else {"nodes": [int(n) for n in nodes]}),
+                         "offset": [float(v) for v in o]}
+                  for name, link, nodes, o in zip(grip_names, links, scene.core.grip_node_sets(), offsets)},
+        "stiffness": float(parameters.grip_stiffness),
+        "gravity": [float(v) for v in scene.gravity],
+    }

@@ -748,6 +748,60 @@ def test_streaming_buttons_drive_the_simulated_controller(browser_app):
     assert not errors, errors
 
 
+def test_grips_are_picked_in_the_panel_and_saved_as_a_scene_file(browser_app, tmp_path):
+    from pliant.gui import GripEditor
+
+    app, page, client, errors = browser_app
+    page.get_by_role("tab", name="Grips").click()
+    page.get_by_text("left: 32 nodes · right: 32 nodes").wait_for(timeout=10000)
+    try:
+        assert wait_for(lambda: len(app._gripped.points) == 64, 10)  # red: the nodes held now
+        # the left box narrowed along the gripper's x: it holds fewer nodes, and they turn red
+        size_x = page.get_by_label("size x (mm)")
+        size_x.fill("20")
+        size_x.press("Tab")
+        assert wait_for(lambda: app.grips.edited and 0 < len(app.grips.nodes("left")) < 32, 10), app.grips.box("left")
+        left = app.grips.nodes("left")
+        page.get_by_text(f"left: {len(left)} nodes · right: 32 nodes").wait_for(timeout=10000)
+        assert wait_for(lambda: len(app._gripped.points) == len(left) + 32, 10)
+        page.get_by_role("checkbox", name="Show the boxes").check()  # drawn around the grippers
+        assert wait_for(lambda: len(app._grip_box_handles) == 2 and all(h.visible for h in app._grip_box_handles.values()), 10)
+        np.testing.assert_allclose(app._grip_box_handles["left"].dimensions, app.grips.box("left")[1])
+        # the right box moved sideways off the object: the panel says so, and it is not saved
+        choose(page, "Grip", "right")
+        assert wait_for(lambda: app._grip_name.value == "right", 10)
+        size_x = page.get_by_label("size x (mm)")
+        assert wait_for(lambda: size_x.input_value() == "32", 10), size_x.input_value()  # the right box shown
+        centre_x = page.get_by_label("centre x (mm)")
+        centre_x.fill("100")
+        centre_x.press("Tab")
+        page.get_by_text("its box selects no node").wait_for(timeout=10000)
+        out = tmp_path / "picked.yaml"
+        inputs = page.locator("input")
+        file_field = next(inputs.nth(i) for i in range(inputs.count())
+                          if inputs.nth(i).input_value() == f"{app.scene.name}_grips.yaml")
+        file_field.fill(str(out))
+        file_field.press("Tab")
+        page.get_by_role("button", name="Save scene file").click()
+        page.get_by_text("cannot save the grips").wait_for(timeout=10000)
+        assert not out.exists()
+        centre_x.fill("0")
+        centre_x.press("Tab")
+        page.get_by_text(f"left: {len(left)} nodes · right: 32 nodes").wait_for(timeout=10000)
+        page.get_by_role("button", name="Save scene file").click()
+        page.get_by_text(f"saved {out}").wait_for(timeout=20000)
+        loaded = scenes.load_scene(out)  # the scene file holds the picked grips
+        held = dict(zip(loaded.core.grip_names(), loaded.core.grip_node_sets()))
+        np.testing.assert_array_equal(np.sort(held["left"]), left)
+        assert len(held["right"]) == 32
+        assert not errors, errors
+    finally:  # the module's later tests see the grips as they were
+        app._grip_boxes_on.value = False
+        app.grips = GripEditor(app.scene)
+        app._show_grip(app._grip_name.value)
+        page.get_by_role("tab", name="Shape").click()
+
+
 def test_optimizer_choice_from_the_panel(browser_app):
     app, page, client, errors = browser_app
     session = app.session

@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import control, robots
 from .geometry import wxyz_from_matrix
+from .grips import GripEditor
 from .plot import render_error_trace
 from .session import ShapingSession
 from .streaming import StreamLink
@@ -61,6 +62,8 @@ class GuiApp:
         viser = _require_viser()
         self.scene = scene
         self.session = ShapingSession(scene, method=method)
+        self.grips = GripEditor(scene)  #: the grip regions picked in the Grips tab
+        self._grip_box_handles: dict[str, object] = {}
         # the streamer's generator steps the same profile within the same limits toward the
         # controller's goal, so the arm moves along the published path
         self.stream = StreamLink(lambda: self.session.state().goal, start_position=lambda: self.session.state().theta,
@@ -337,6 +340,26 @@ class GuiApp:
             gui.add_markdown("**Mean target error** (shaded: while you edit)")
             self._plot = gui.add_image(render_error_trace([], []), format="png")
             self.plot_updates = 0
+        with tabs.add_tab("Grips"):
+            gui.add_markdown("Pick what each gripper holds: a box in the gripper's frame at the start pose. "
+                             "The nodes inside turn red. Save a scene file with these grips and load it with "
+                             "`pliant gui --scene FILE`.")
+            names = self.grips.names
+            self._grip_name = gui.add_dropdown("Grip", names, initial_value=names[0])
+            self._grip_name.on_update(self._guard(self._on_grip_chosen))
+            # one full-width field per coordinate, as for the targets
+            self._grip_fields = [gui.add_number(f"{what} {c} (mm)", 1.0, step=0.1, min=0.1 if what == "size" else None)
+                                 for what in ("centre", "size") for c in "xyz"]
+            for f in self._grip_fields:
+                f.on_update(self._guard(self._on_grip_field))
+            self._grip_boxes_on = gui.add_checkbox("Show the boxes", initial_value=False,
+                                                   hint="draw each grip's box around its gripper")
+            self._grip_text = gui.add_markdown(self._grip_summary())
+            self._grip_file = gui.add_text("Scene file", initial_value=f"{self.scene.name}_grips.yaml")
+            self._grip_save = gui.add_button("Save scene file")
+            self._grip_save.on_click(self._guard(self._on_grip_save))
+            self._showing_grip = False
+            self._show_grip(names[0])
         with tabs.add_tab("Robot (EGM streaming)"):
             self._stream_to = gui.add_dropdown("Stream to", list(STREAM_LABELS.values()),
                                                initial_value=STREAM_LABELS["sim"])
@@ -511,6 +534,38 @@ class GuiApp:
             self.session.remove_target(self._selected)
             self._select(None)
 
+    def _show_grip(self, name: str) -> None:
+        """Put a grip's box into the fields (in mm) without taking it as an edit."""
+        center, size = self.grips.box(name)
+        self._showing_grip = True
+        try:
+            for f, v in zip(self._grip_fields, np.concatenate([center, size]) * 1e3):
+                f.value = round(float(v), 3)
+        finally:
+            self._showing_grip = False
+
+    def _grip_summary(self) -> str:
+        counts = " · ".join(f"{n}: {len(self.grips.nodes(n))} nodes" for n in self.grips.names)
+        return "  \n".join([counts] + [f"⚠ {p}" for p in self.grips.problems()])
+
+    def _on_grip_chosen(self, event) -> None:
+        self._show_grip(self._grip_name.value)
+
+    def _on_grip_field(self, event) -> None:
+        if self._showing_grip:
+            return
+        v = np.array([f.value for f in self._grip_fields], dtype=np.float64) * 1e-3
+        self.grips.set_box(self._grip_name.value, v[:3], v[3:])
+        self._grip_text.content = self._grip_summary()
+
+    def _on_grip_save(self, event) -> None:
+        path = self._grip_file.value.strip()
+        if not path:
+            raise ValueError("name the scene file to save the grips in")
+        saved = self.grips.save(path)
+        held = ", ".join(f"{name} {len(nodes)} nodes" for name, _, nodes in saved.grips)
+        self._say(f"saved {path} ({held}): load it with pliant gui --scene {path}")
+
     def _on_stream_button(self, event) -> None:
         if self.stream.active:
             self.stream.stop()
@@ -538,7 +593,10 @@ class GuiApp:
                 frame.position = poses[i, :3, 3]
                 frame.wxyz = wxyz_from_matrix(poses[i, :3, :3])
             self._mesh.vertices = session.surface.vertices(x)
-            self._gripped.points = x[session.gripped].astype(np.float32)
+            # the nodes the Grips tab's boxes select, once one was changed; else the held ones
+            shown = self.grips.selected() if self.grips.edited else session.gripped
+            self._gripped.points = x[shown].astype(np.float32)
+            self._draw_grip_boxes(st.theta)
             self._draw_targets(x, targets)
             self._draw_centerline(x)
             self._status.content = self._status_text(st)
@@ -548,6 +606,29 @@ class GuiApp:
                 self._mode.value = MODE_LABELS[session.mode]
             if self._selected is not None:
                 self._select(self._selected)  # follows drags, undo and removal
+
+    def _draw_grip_boxes(self, theta) -> None:
+        """Each grip's box, wireframe, where its gripper is now (the box is fixed in its frame)."""
+        show = self._grip_boxes_on.value
+        handles = self._grip_box_handles
+        if not show:
+            for h in handles.values():
+                h.visible = False
+            return
+        poses = self._robot.forward_kinematics(theta)
+        for name in self.grips.names:
+            center, size = self.grips.box(name)
+            T = poses[self._robot.link_index(self.grips.links[name])]
+            position = T[:3, :3] @ center + T[:3, 3]
+            h = handles.get(name)
+            if h is None or tuple(h.dimensions) != tuple(size):
+                if h is not None:
+                    h.remove()
+                h = handles[name] = self.server.scene.add_box(f"/grips/{name}", color=RED, dimensions=tuple(size),
+                                                              wireframe=True)
+            h.position = position
+            h.wxyz = wxyz_from_matrix(T[:3, :3])
+            h.visible = True
 
     def _draw_targets(self, x: np.ndarray, targets: dict[int, np.ndarray]) -> None:
         sc = self.server.scene
