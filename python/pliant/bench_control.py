@@ -9,8 +9,9 @@
 - scaling: the fig5 case on bars of 1.5k, 12k and 93k tets (Gauss-Newton): time per iteration,
   to 1% of the final error, and the peak memory of a process running only that case.
 
-Every optimizer row gives wall and process CPU time (medians of --repeats runs; iterations and
-solves are the same each run), the statics factorizations per outer iteration, and the CPU time
+Every optimizer row gives wall time, process CPU time and the CPU time of the thread that runs the
+optimizer (the rest is the element loops' worker threads; medians of --repeats runs; iterations
+and solves are the same each run), the statics factorizations per outer iteration, and the CPU time
 per iteration over its physical limit: one factorization and the nq back-substitutions of dx/dtheta
 (the least an iteration of a sensitivity-based method can cost), timed on the same mesh in the
 same run.
@@ -53,21 +54,28 @@ def physical_limit_ms(scene) -> float:
     return (statistics.median(factor) + statistics.median(back)) * 1e3
 
 
-def timed(run, repeats: int):
-    """(result of the last run, median wall s, median process CPU s) of `repeats` calls of run()."""
-    walls, cpus, r = [], [], None
+def timed(run, repeats: int, thread_cpu: list | None = None):
+    """(result of the last run, median wall s, median process CPU s) of `repeats` calls of run();
+    the median CPU s of the calling thread alone (the optimizer's; the rest is the element loops'
+    worker threads) is appended to ``thread_cpu``."""
+    walls, cpus, threads, r = [], [], [], None
     for _ in range(max(1, repeats)):
-        c0 = time.process_time()
+        c0, t0 = time.process_time(), time.thread_time()
         r = run()
         cpus.append(time.process_time() - c0)
+        threads.append(time.thread_time() - t0)
         walls.append(r.wall_time)
+    if thread_cpu is not None:
+        thread_cpu.append(statistics.median(threads))
     return r, statistics.median(walls), statistics.median(cpus)
 
 
-def _row(case, method, r, wall, cpu, limit_ms, extra=None):
+def _row(case, method, r, wall, cpu, limit_ms, extra=None, thread_cpu=None):
     per_it = cpu / max(1, r.iterations) * 1e3
     row = {"case": case, "method": method, "time_to_1pct_ms": time_to_1_percent(r) * 1e3,
-           "total_ms": wall * 1e3, "cpu_ms": cpu * 1e3, "iterations": r.iterations, "statics_solves": r.statics_solves,
+           "total_ms": wall * 1e3, "cpu_ms": cpu * 1e3,
+           "thread_cpu_ms": thread_cpu * 1e3 if thread_cpu is not None else "",
+           "iterations": r.iterations, "statics_solves": r.statics_solves,
            "factorizations_per_iteration": r.factorizations / max(1, r.iterations),
            "cpu_ms_per_iteration": per_it, "limit_ms": limit_ms, "over_limit": per_it / limit_ms,
            "final_error_mm": r.mean_error_mm, "status": r.status.name}
@@ -109,8 +117,9 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
     bar_limit = physical_limit_ms(bar)
     methods = METHODS if not quick else ("gauss_newton",)
     for m in methods:
-        r, wall, cpu = timed(lambda: fig5_case(bar, m)[0], repeats)
-        rows.append(_row("fig5 S-curve (bar)", m, r, wall, cpu, bar_limit))
+        own = []
+        r, wall, cpu = timed(lambda: fig5_case(bar, m)[0], repeats, own)
+        rows.append(_row("fig5 S-curve (bar)", m, r, wall, cpu, bar_limit, thread_cpu=own[0]))
         if m == "gauss_newton":
             _, centre, obj = fig5_case(bar, m)
             centre.set_curve(s_curve(centre, lift=0.02))
@@ -119,8 +128,9 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
             def retarget():
                 bar.solve(converged)
                 return control.minimize(bar, obj, converged, method=m, max_iterations=200)
-            r2, wall, cpu = timed(retarget, repeats)
-            rows.append(_row("retarget +2 cm (bar)", m, r2, wall, cpu, bar_limit))
+            own = []
+            r2, wall, cpu = timed(retarget, repeats, own)
+            rows.append(_row("retarget +2 cm (bar)", m, r2, wall, cpu, bar_limit, thread_cpu=own[0]))
     # fig 4 frame, four node targets
     frame = scenes.yumi_frame()
     theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
@@ -135,20 +145,20 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
             frame.solve(frame.theta0)
             obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
             return control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200)
-        r, wall, cpu = timed(fig4, repeats)
-        rows.append(_row("fig4 frame, 4 node targets", m, r, wall, cpu, frame_limit))
+        own = []
+        r, wall, cpu = timed(fig4, repeats, own)
+        rows.append(_row("fig4 frame, 4 node targets", m, r, wall, cpu, frame_limit, thread_cpu=own[0]))
     return rows
 
 
 def scaling_case(cells: int) -> dict:
     scene = scenes.yumi_bar(mesh=make_bar(cells))
-    c0 = time.process_time()
-    r, _, _ = fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)
-    cpu = time.process_time() - c0
+    own = []
+    r, _, cpu = timed(lambda: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)[0], 1, own)
     limit = physical_limit_ms(scene)
     return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r, r.wall_time, cpu, limit,
                 {"ms_per_iteration": r.wall_time / max(1, r.iterations) * 1e3,
-                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0})
+                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}, thread_cpu=own[0])
 
 
 def coarse_to_fine_case(cells: int) -> dict:
@@ -171,7 +181,8 @@ def coarse_to_fine_case(cells: int) -> dict:
 
 COLUMNS = [
     ("case", "case", "{}"), ("method", "method", "{}"), ("time_to_1pct_ms", "to 1% ms", "{:.1f}"),
-    ("total_ms", "total ms", "{:.1f}"), ("cpu_ms", "CPU ms", "{:.1f}"), ("iterations", "iters", "{}"), ("statics_solves", "statics", "{}"),
+    ("total_ms", "total ms", "{:.1f}"), ("cpu_ms", "CPU ms", "{:.1f}"), ("thread_cpu_ms", "own thread CPU ms", "{:.1f}"),
+    ("iterations", "iters", "{}"), ("statics_solves", "statics", "{}"),
     ("factorizations_per_iteration", "fact/iter", "{:.2f}"), ("ms_per_iteration", "ms/iter", "{:.1f}"),
     ("cpu_ms_per_iteration", "CPU ms/iter", "{:.2f}"), ("limit_ms", "limit ms", "{:.2f}"),
     ("over_limit", "x limit", "{:.1f}"), ("final_error_mm", "final error mm", "{:.4f}"),
