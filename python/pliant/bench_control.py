@@ -54,10 +54,10 @@ def physical_limit_ms(scene) -> float:
     return (statistics.median(factor) + statistics.median(back)) * 1e3
 
 
-def timed(run, repeats: int, thread_cpu: list | None = None):
-    """(result of the last run, median wall s, median process CPU s) of `repeats` calls of run();
-    the median CPU s of the calling thread alone (the optimizer's; the rest is the element loops'
-    worker threads) is appended to ``thread_cpu``."""
+def timed(run, repeats: int):
+    """(result of the last run, median wall s, median process CPU s, median CPU s of the calling
+    thread alone) of `repeats` calls of run(): the calling thread runs the optimizer, the rest is
+    the element loops' worker threads."""
     walls, cpus, threads, r = [], [], [], None
     for _ in range(max(1, repeats)):
         c0, t0 = time.process_time(), time.thread_time()
@@ -65,9 +65,7 @@ def timed(run, repeats: int, thread_cpu: list | None = None):
         cpus.append(time.process_time() - c0)
         threads.append(time.thread_time() - t0)
         walls.append(r.wall_time)
-    if thread_cpu is not None:
-        thread_cpu.append(statistics.median(threads))
-    return r, statistics.median(walls), statistics.median(cpus)
+    return r, statistics.median(walls), statistics.median(cpus), statistics.median(threads)
 
 
 def _row(case, method, r, wall, cpu, limit_ms, extra=None, thread_cpu=None):
@@ -117,9 +115,8 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
     bar_limit = physical_limit_ms(bar)
     methods = METHODS if not quick else ("gauss_newton",)
     for m in methods:
-        own = []
-        r, wall, cpu = timed(lambda: fig5_case(bar, m)[0], repeats, own)
-        rows.append(_row("fig5 S-curve (bar)", m, r, wall, cpu, bar_limit, thread_cpu=own[0]))
+        r, wall, cpu, own = timed(lambda: fig5_case(bar, m)[0], repeats)
+        rows.append(_row("fig5 S-curve (bar)", m, r, wall, cpu, bar_limit, thread_cpu=own))
         if m == "gauss_newton":
             _, centre, obj = fig5_case(bar, m)
             centre.set_curve(s_curve(centre, lift=0.02))
@@ -128,9 +125,8 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
             def retarget():
                 bar.solve(converged)
                 return control.minimize(bar, obj, converged, method=m, max_iterations=200)
-            own = []
-            r2, wall, cpu = timed(retarget, repeats, own)
-            rows.append(_row("retarget +2 cm (bar)", m, r2, wall, cpu, bar_limit, thread_cpu=own[0]))
+            r2, wall, cpu, own = timed(retarget, repeats)
+            rows.append(_row("retarget +2 cm (bar)", m, r2, wall, cpu, bar_limit, thread_cpu=own))
     # fig 4 frame, four node targets
     frame = scenes.yumi_frame()
     theta_true = frame.theta0 + np.random.default_rng(4).uniform(-0.15, 0.15, 14)
@@ -145,20 +141,18 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
             frame.solve(frame.theta0)
             obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
             return control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200)
-        own = []
-        r, wall, cpu = timed(fig4, repeats, own)
-        rows.append(_row("fig4 frame, 4 node targets", m, r, wall, cpu, frame_limit, thread_cpu=own[0]))
+        r, wall, cpu, own = timed(fig4, repeats)
+        rows.append(_row("fig4 frame, 4 node targets", m, r, wall, cpu, frame_limit, thread_cpu=own))
     return rows
 
 
 def scaling_case(cells: int) -> dict:
     scene = scenes.yumi_bar(mesh=make_bar(cells))
-    own = []
-    r, _, cpu = timed(lambda: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)[0], 1, own)
+    r, _, cpu, own = timed(lambda: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)[0], 1)
     limit = physical_limit_ms(scene)
     return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r, r.wall_time, cpu, limit,
                 {"ms_per_iteration": r.wall_time / max(1, r.iterations) * 1e3,
-                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}, thread_cpu=own[0])
+                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}, thread_cpu=own)
 
 
 def coarse_to_fine_case(cells: int) -> dict:

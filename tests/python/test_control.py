@@ -661,10 +661,9 @@ def test_bench_control_rows_give_cpu_time_factorizations_and_the_physical_limit(
     from pliant.bench_control import COLUMNS, _row, fig5_case, physical_limit_ms, timed
 
     bar = pliant.scenes.yumi_bar()
-    own = []
-    r, wall, cpu = timed(lambda: fig5_case(bar, "gauss_newton", max_iterations=3)[0], 2, own)
+    r, wall, cpu, own = timed(lambda: fig5_case(bar, "gauss_newton", max_iterations=3)[0], 2)
     limit = physical_limit_ms(bar)
-    row = _row("fig5", "gauss_newton", r, wall, cpu, limit, thread_cpu=own[0])
+    row = _row("fig5", "gauss_newton", r, wall, cpu, limit, thread_cpu=own)
     assert 0 < row["thread_cpu_ms"] <= row["cpu_ms"] + 1.0  # the optimizer's thread is part of the process
     assert r.iterations == 3 and r.factorizations >= 3  # at least the one at each accepted state
     assert row["factorizations_per_iteration"] == r.factorizations / 3

@@ -596,7 +596,7 @@ class GuiApp:
             # the nodes the Grips tab's boxes select, once one was changed; else the held ones
             shown = self.grips.selected() if self.grips.edited else session.gripped
             self._gripped.points = x[shown].astype(np.float32)
-            self._draw_grip_boxes(st.theta)
+            self._draw_grip_boxes(poses)
             self._draw_targets(x, targets)
             self._draw_centerline(x)
             self._status.content = self._status_text(st)
@@ -607,28 +607,29 @@ class GuiApp:
             if self._selected is not None:
                 self._select(self._selected)  # follows drags, undo and removal
 
-    def _draw_grip_boxes(self, theta) -> None:
-        """Each grip's box, wireframe, where its gripper is now (the box is fixed in its frame)."""
+    def _draw_grip_boxes(self, poses) -> None:
+        """Each grip's box, wireframe, where its gripper is now (the box is fixed in its frame);
+        ``poses``: the links' poses refresh computed."""
         show = self._grip_boxes_on.value
         handles = self._grip_box_handles
         if not show:
             for h in handles.values():
-                h.visible = False
+                if h.visible:
+                    h.visible = False
             return
-        poses = self._robot.forward_kinematics(theta)
         for name in self.grips.names:
             center, size = self.grips.box(name)
             T = poses[self._robot.link_index(self.grips.links[name])]
-            position = T[:3, :3] @ center + T[:3, 3]
             h = handles.get(name)
             if h is None or tuple(h.dimensions) != tuple(size):
                 if h is not None:
                     h.remove()
                 h = handles[name] = self.server.scene.add_box(f"/grips/{name}", color=RED, dimensions=tuple(size),
                                                               wireframe=True)
-            h.position = position
+            h.position = T[:3, :3] @ center + T[:3, 3]
             h.wxyz = wxyz_from_matrix(T[:3, :3])
-            h.visible = True
+            if not h.visible:
+                h.visible = True
 
     def _draw_targets(self, x: np.ndarray, targets: dict[int, np.ndarray]) -> None:
         sc = self.server.scene

@@ -34,6 +34,7 @@ class GripEditor:
             local = (self._rest[np.asarray(nodes)] - T[:3, 3]) @ T[:3, :3]
             lo, hi = local.min(axis=0) - START_MARGIN, local.max(axis=0) + START_MARGIN
             self._boxes[name] = ((lo + hi) / 2, hi - lo)
+        self._selection: dict[str, np.ndarray] = {}  # nodes per grip, for the boxes as they are
         self.edited = False  #: a box was changed since the start
 
     def _check_name(self, name: str) -> None:
@@ -56,13 +57,16 @@ class GripEditor:
         if s.shape != (3,) or not np.all(np.isfinite(s)) or not np.all(s > 0):
             raise ValueError(f"grip {name!r}: the box's size must be 3 positive numbers (m), got {size!r}")
         self._boxes[name] = (c, s)
+        self._selection.pop(name, None)
         self.edited = True
 
     def nodes(self, name: str) -> np.ndarray:
         """The nodes the grip's box selects (indices of the mesh)."""
         self._check_name(name)
-        c, s = self._boxes[name]
-        return np.flatnonzero(region_gaps(self._rest, self._poses[name], ("box", c, s)) == 0.0)
+        if name not in self._selection:  # the GUI asks at every redraw
+            c, s = self._boxes[name]
+            self._selection[name] = np.flatnonzero(region_gaps(self._rest, self._poses[name], ("box", c, s)) == 0.0)
+        return self._selection[name].copy()
 
     def selected(self) -> np.ndarray:
         """Every node some grip's box selects."""
