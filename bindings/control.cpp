@@ -88,6 +88,18 @@ void bind_control(nb::module_& m) {
            },
            "robot"_a, "mesh"_a, "material"_a, "gravity"_a, "grip_stiffness"_a, "theta0"_a,
            "options"_a = StaticsOptions{})
+      .def("__init__",
+           [](ShapeScene* self, std::shared_ptr<RobotModel> robot, std::shared_ptr<TetMesh> mesh,
+              const std::vector<Material>& materials, const Vec3& gravity, double grip_stiffness, ConstRef<VecX> theta0,
+              const StaticsOptions& options) {
+             new (self) ShapeScene(const_model(std::move(robot)), std::move(mesh), materials, gravity, grip_stiffness,
+                                   theta0, options);
+           },
+           "robot"_a, "mesh"_a, "material"_a, "gravity"_a, "grip_stiffness"_a, "theta0"_a,
+           "options"_a = StaticsOptions{}, "An object of several materials: one per region of the mesh.")
+      .def_prop_ro("materials", &ShapeScene::materials, "One material per region of the mesh (a copy).")
+      .def_prop_ro("region_names", [](const ShapeScene& s) { return s.mesh().region_names(); },
+                   "The mesh's material regions ([] for one unnamed region).")
       .def("add_grip", PLIANT_GUARDED(add_grip), "name"_a, "link"_a, "nodes"_a,
            "Grip nodes (k,) with the link at theta0 (their rest positions are held there).")
       .def(
@@ -211,40 +223,59 @@ void bind_control(nb::module_& m) {
           "An independent scene with the same robot, object, parameters and grips, at this scene's state:\n"
           "e.g. one scene per observed pose in a calibration.")
       .def_prop_ro("parameters", &ShapeScene::parameters,
-                   "The model parameters in use (a copy): material, grip stiffness, grip offsets.")
+                   "The model parameters in use (a copy): each region's material, grip stiffness, grip offsets.")
       .def("set_parameters", PLIANT_GUARDED(set_parameters), "parameters"_a, nb::call_guard<nb::gil_scoped_release>(),
            "Change the model parameters and re-solve statics at the current theta (warm-started from the\n"
            "first-order prediction); a failure restores the previous parameters and state. Returns the\n"
            "StaticsSummary.")
       .def("parameter_names", &ShapeScene::parameter_names,
-           "Names of parameter_sensitivity's columns: youngs_modulus, poisson_ratio, density, grip_stiffness,\n"
-           "grip_offset_<grip>_x/_y/_z per grip.")
+           "Names of parameter_sensitivity's columns: youngs_modulus, poisson_ratio, density (per region,\n"
+           "youngs_modulus_<region> etc., when the mesh has several), grip_stiffness, grip_offset_<grip>_x/_y/_z\n"
+           "per grip.")
       .def("parameter_force_jacobian", PLIANT_GUARDED(parameter_force_jacobian),
-           nb::call_guard<nb::gil_scoped_release>(), "dF/dp (3n, 4 + 3 grips) at the current state, F = -dE/dx.")
+           nb::call_guard<nb::gil_scoped_release>(), "dF/dp (3n, 3 regions + 1 + 3 grips) at the current state, F = -dE/dx.")
       .def("parameter_sensitivity", PLIANT_GUARDED(parameter_sensitivity), nb::call_guard<nb::gil_scoped_release>(),
-           "dx/dp = H^-1 dF/dp (3n, 4 + 3 grips) from the factorization at the solution; columns in\n"
+           "dx/dp = H^-1 dF/dp (3n, 3 regions + 1 + 3 grips) from the factorization at the solution; columns in\n"
            "parameter_names() order (Pa, 1, kg/m^3, N/m, m).")
       .def("finite_difference_parameter_sensitivity", PLIANT_GUARDED(finite_difference_parameter_sensitivity),
            "h"_a = 1e-6, nb::call_guard<nb::gil_scoped_release>(),
            "Central differences of x(p), each parameter stepped by h times its scale: 2 p statics solves.");
 
   nb::class_<SceneParameters>(m, "SceneParameters",
-                              "A scene's model parameters (SI): material (E, nu, rho), grip stiffness K (N/m),\n"
-                              "and per grip a rigid offset (3,) in the gripper frame (m).")
+                              "A scene's model parameters (SI): a material (E, nu, rho) per region of the mesh,\n"
+                              "grip stiffness K (N/m), and per grip a rigid offset (3,) in the gripper frame (m).")
       .def(nb::init<>())
-      .def_rw("material", &SceneParameters::material)
+      .def_prop_rw(
+          "material",
+          [](SceneParameters& p) -> Material& {
+            if (p.materials.size() != 1)
+              throw_invalid("SceneParameters.material: the object has ", p.materials.size(),
+                            " material regions; use materials[k] (region order) instead");
+            return p.materials.front();
+          },
+          [](SceneParameters& p, const Material& m) { p.materials.assign(std::max<size_t>(p.materials.size(), 1), m); },
+          nb::rv_policy::reference_internal,
+          "The material of an object of one region (editable in place). Setting it sets every region's.")
+      .def_prop_rw(
+          "materials", [](const SceneParameters& p) { return p.materials; },
+          [](SceneParameters& p, const std::vector<Material>& m) { p.materials = m; },
+          "One material per region of the mesh (a copy: assign the whole list to change it).")
       .def_rw("grip_stiffness", &SceneParameters::grip_stiffness, "K (N/m)")
       .def_rw("grip_offsets", &SceneParameters::grip_offsets, "one (3,) offset per grip (m, gripper frame)")
-      .def("to_vector", &SceneParameters::to_vector, "[E, nu, rho, K, offsets...] in parameter_names() order")
-      .def_static("from_vector", &SceneParameters::from_vector, "vector"_a, "num_grips"_a)
+      .def("to_vector", &SceneParameters::to_vector,
+           "[E, nu, rho (per region), K, offsets...] in parameter_names() order")
+      .def_static("from_vector", &SceneParameters::from_vector, "vector"_a, "num_grips"_a, "num_regions"_a = 1)
       .def("validate", &SceneParameters::validate)
       .def("__repr__", [](const SceneParameters& p) {
         std::string offsets;
         for (const Vec3& o : p.grip_offsets)
           offsets += detail::concat(offsets.empty() ? "" : ", ", "[", o[0], ", ", o[1], ", ", o[2], "]");
-        return detail::concat("SceneParameters(E=", p.material.youngs_modulus, ", nu=", p.material.poisson_ratio,
-                              ", rho=", p.material.density, ", grip_stiffness=", p.grip_stiffness, ", grip_offsets=[",
-                              offsets, "])");
+        std::string materials;
+        for (const Material& m : p.materials)
+          materials += detail::concat(materials.empty() ? "" : "; ", "E=", m.youngs_modulus, ", nu=", m.poisson_ratio,
+                                      ", rho=", m.density);
+        return detail::concat("SceneParameters(", p.materials.size() > 1 ? "[" + materials + "]" : materials,
+                              ", grip_stiffness=", p.grip_stiffness, ", grip_offsets=[", offsets, "])");
       });
 
   nb::class_<PathStepSummary>(m, "PathStepSummary")

@@ -99,7 +99,13 @@ void bind_fem(nb::module_& m) {
              new (self) NeoHookeanEnergy(std::move(mesh), material);
            },
            "mesh"_a, "material"_a)
-      .def_prop_ro("material", &NeoHookeanEnergy::material)
+      .def("__init__",
+           [](NeoHookeanEnergy* self, std::shared_ptr<TetMesh> mesh, const std::vector<Material>& materials) {
+             new (self) NeoHookeanEnergy(std::move(mesh), materials);
+           },
+           "mesh"_a, "material"_a, "One material per region of the mesh (mesh.region_names order).")
+      .def_prop_ro("material", &NeoHookeanEnergy::material, "The first region's material (the only one without regions).")
+      .def_prop_ro("materials", &NeoHookeanEnergy::materials, "One material per region.")
       .def(
           "volume_ratios", [](const NeoHookeanEnergy& e, ConstRef<MatX3> x) { return e.volume_ratios(flatten(x)); },
           "positions"_a, "(m,) J = det F per element.")
@@ -122,6 +128,11 @@ void bind_fem(nb::module_& m) {
              new (self) GravityEnergy(mesh, density, gravity);
            },
            "mesh"_a, "density"_a, "gravity"_a = Vec3(0, 0, -9.81))
+      .def("__init__",
+           [](GravityEnergy* self, const TetMesh& mesh, const std::vector<double>& densities, const Vec3& gravity) {
+             new (self) GravityEnergy(mesh, densities, gravity);
+           },
+           "mesh"_a, "density"_a, "gravity"_a = Vec3(0, 0, -9.81), "One density per region of the mesh (kg/m^3).")
       .def_prop_ro("nodal_masses", &GravityEnergy::nodal_masses, "(n,) kg")
       .def_prop_ro("gravity", &GravityEnergy::gravity, "(3,) m/s^2")
       .def_prop_ro("weight", &GravityEnergy::weight, "Total weight (N).");

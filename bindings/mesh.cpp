@@ -31,6 +31,10 @@ void bind_mesh(nb::module_& m) {
           "rest_positions"_a, "tets"_a)
       .def(nb::init<ConstRef<MatX3>, ConstRef<MatX4i>>(), "rest_positions"_a, "tets"_a,
            "rest_positions: (n, 3) float64, metres. tets: (m, 4) int64 node indices.")
+      .def(nb::init<ConstRef<MatX3>, ConstRef<MatX4i>, ConstRef<VecXi>, std::vector<std::string>>(),
+           "rest_positions"_a, "tets"_a, "element_regions"_a, "region_names"_a,
+           "A mesh of several material regions: element_regions (m,) int64 in [0, #regions), region_names\n"
+           "one unique name per region (no whitespace or commas); every region must have an element.")
       .def_prop_ro("num_nodes", &TetMesh::num_nodes)
       .def_prop_ro("num_tets", &TetMesh::num_tets)
       .def_prop_ro("rest_positions", &TetMesh::rest_positions, "(n, 3) rest positions (m).")
@@ -38,12 +42,21 @@ void bind_mesh(nb::module_& m) {
       .def_prop_ro("rest_volumes", &TetMesh::rest_volumes, "(m,) rest volumes (m^3).")
       .def_prop_ro("total_volume", &TetMesh::total_volume, "Sum of rest volumes (m^3).")
       .def_prop_ro("mean_edge_length", &TetMesh::mean_edge_length, "Mean element edge length h (m).")
+      .def_prop_ro("num_regions", &TetMesh::num_regions, "Material regions (1 for a mesh made without regions).")
+      .def_prop_ro("element_regions", &TetMesh::element_regions, "(m,) region of each element (all 0 without regions).")
+      .def_prop_ro("region_names", &TetMesh::region_names, "The regions' names ([] for a mesh made without regions).")
       .def("boundary_faces", &TetMesh::boundary_faces, "(f, 3) boundary triangles with outward normals.")
       .def_prop_ro("bbox_min", &TetMesh::bbox_min)
       .def_prop_ro("bbox_max", &TetMesh::bbox_max)
       .def("__repr__", [](const TetMesh& t) {
         std::ostringstream s;
-        s << "TetMesh(num_nodes=" << t.num_nodes() << ", num_tets=" << t.num_tets() << ")";
+        s << "TetMesh(num_nodes=" << t.num_nodes() << ", num_tets=" << t.num_tets();
+        if (!t.region_names().empty()) {
+          s << ", regions=[";
+          for (size_t k = 0; k < t.region_names().size(); ++k) s << (k ? ", " : "") << t.region_names()[k];
+          s << "]";
+        }
+        s << ")";
         return s.str();
       });
 

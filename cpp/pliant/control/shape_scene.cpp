@@ -28,6 +28,12 @@ MatX central_differences(const VecX& p, const VecX& steps, const Function& y) {
   return D;
 }
 
+std::vector<double> densities(const std::vector<Material>& materials) {
+  std::vector<double> rho;
+  for (const Material& m : materials) rho.push_back(m.density);
+  return rho;
+}
+
 template <typename T>
 std::shared_ptr<T> non_null(std::shared_ptr<T> p, const char* what) {
   if (!p) throw_invalid("ShapeScene: ", what, " is null");
@@ -38,10 +44,19 @@ std::shared_ptr<T> non_null(std::shared_ptr<T> p, const char* what) {
 ShapeScene::ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const TetMesh> mesh,
                        const Material& material, const Vec3& gravity, double grip_stiffness, ConstRef<VecX> theta0,
                        const StaticsOptions& options)
-    : robot_(non_null(std::move(robot), "robot")), mesh_(non_null(std::move(mesh), "mesh")), material_(material),
-      gravity_(gravity), theta0_(theta0), theta_(theta0), options_(options),
+    : ShapeScene(std::move(robot), mesh,
+                 std::vector<Material>(static_cast<size_t>(non_null(mesh, "mesh")->num_regions()), material), gravity,
+                 grip_stiffness, theta0, options) {}
+
+ShapeScene::ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const TetMesh> mesh,
+                       std::vector<Material> materials, const Vec3& gravity, double grip_stiffness,
+                       ConstRef<VecX> theta0, const StaticsOptions& options)
+    : robot_(non_null(std::move(robot), "robot")), mesh_(non_null(std::move(mesh), "mesh")),
+      materials_(std::move(materials)), gravity_(gravity), theta0_(theta0), theta_(theta0), options_(options),
       grips_(robot_, mesh_->num_nodes(), grip_stiffness) {
-  material_.validate();
+  PLIANT_CHECK_SIZE(static_cast<Index>(materials_.size()), mesh_->num_regions(),
+                    "ShapeScene: number of materials (one per region of the mesh)");
+  for (const Material& m : materials_) m.validate();
   PLIANT_CHECK_SIZE(theta0.size(), robot_->nq(), "ShapeScene: size of theta0");
   if (!theta0.allFinite()) throw_invalid("ShapeScene: theta0 is not finite");
   const VecX lo = robot_->lower_limits(), hi = robot_->upper_limits();
@@ -68,8 +83,8 @@ void ShapeScene::ensure_built() {
   if (grips_.grips().empty()) throw_invalid("ShapeScene: add at least one grip before solving");
   // built into locals and committed at the end, so a failure leaves the scene unbuilt
   auto problem = std::make_shared<StaticsProblem>(mesh_);
-  auto elastic = std::make_shared<NeoHookeanEnergy>(mesh_, material_);
-  auto gravity = std::make_shared<GravityEnergy>(*mesh_, material_.density, gravity_);
+  auto elastic = std::make_shared<NeoHookeanEnergy>(mesh_, materials_);
+  auto gravity = std::make_shared<GravityEnergy>(*mesh_, densities(materials_), gravity_);
   problem->add_energy(elastic);
   problem->add_energy(gravity);
   problem->add_energy(grips_.springs());
@@ -325,7 +340,7 @@ void ShapeScene::check_not_claimed(const char* call) const {
 }
 
 std::unique_ptr<ShapeScene> ShapeScene::twin() const {
-  auto t = std::make_unique<ShapeScene>(robot_, mesh_, material_, gravity_, grips_.stiffness(), theta0_, options_);
+  auto t = std::make_unique<ShapeScene>(robot_, mesh_, materials_, gravity_, grips_.stiffness(), theta0_, options_);
   for (const Grip& g : grips_.grips()) t->add_grip(g.name, g.link, g.nodes);
   for (size_t e = 0; e < grips_.grips().size(); ++e) t->grips_.set_offset(static_cast<Index>(e), grips_.grips()[e].offset);
   if (solved_) t->set_state(theta_, x_);
@@ -361,7 +376,7 @@ MatX ShapeScene::finite_difference_sensitivity(double h) {
 
 SceneParameters ShapeScene::parameters() const {
   SceneParameters p;
-  p.material = material_;
+  p.materials = materials_;
   p.grip_stiffness = grips_.stiffness();
   for (const Grip& g : grips_.grips()) p.grip_offsets.push_back(g.offset);
   return p;
@@ -370,21 +385,23 @@ SceneParameters ShapeScene::parameters() const {
 std::vector<std::string> ShapeScene::parameter_names() const {
   std::vector<std::string> grip_names;
   for (const Grip& g : grips_.grips()) grip_names.push_back(g.name);
-  return scene_parameter_names(grip_names);
+  return scene_parameter_names(grip_names, mesh_->region_names());
 }
 
 void ShapeScene::apply_parameters(const SceneParameters& p) {
-  material_ = p.material;
+  materials_ = p.materials;
   grips_.set_stiffness(p.grip_stiffness);
   for (size_t e = 0; e < p.grip_offsets.size(); ++e) grips_.set_offset(static_cast<Index>(e), p.grip_offsets[e]);
-  if (elastic_) elastic_->set_material(material_);
-  if (gravity_energy_) gravity_energy_->set_density(material_.density);
+  if (elastic_) elastic_->set_materials(materials_);
+  if (gravity_energy_) gravity_energy_->set_densities(densities(materials_));
 }
 
 StaticsSummary ShapeScene::set_parameters(const SceneParameters& next) {
   next.validate();
   PLIANT_CHECK_SIZE(static_cast<Index>(next.grip_offsets.size()), static_cast<Index>(grips_.grips().size()),
                     "ShapeScene.set_parameters: number of grip offsets (one per grip)");
+  PLIANT_CHECK_SIZE(static_cast<Index>(next.materials.size()), mesh_->num_regions(),
+                    "ShapeScene.set_parameters: number of materials (one per region of the mesh)");
   if (!solved_) {
     apply_parameters(next);
     return solve_reference();
@@ -423,16 +440,21 @@ MatX ShapeScene::parameter_force_jacobian() {
   if (!solved_) throw std::logic_error("ShapeScene.parameter_force_jacobian: solve the scene first");
   ensure_built();
   const Index n = x_.size();
-  MatX D(n, 4 + 3 * static_cast<Index>(grips_.grips().size()));
-  VecX g_mu = VecX::Zero(n), g_lambda = VecX::Zero(n);
+  const Index regions = mesh_->num_regions();
+  const Index k = 3 * regions;  // where K is
+  MatX D(n, k + 1 + 3 * static_cast<Index>(grips_.grips().size()));
+  MatX g_mu = MatX::Zero(n, regions), g_lambda = MatX::Zero(n, regions);
   elastic_->add_lame_gradients(x_, g_mu, g_lambda);
-  // mu and lambda are both proportional to E
-  const double E = material_.youngs_modulus;
-  D.col(0) = -(material_.mu() / E) * g_mu - (material_.lame_lambda() / E) * g_lambda;
-  D.col(1) = -material_.dmu_dnu() * g_mu - material_.dlambda_dnu() * g_lambda;
-  D.col(2) = -gravity_energy_->density_gradient();
-  D.col(3) = grips_.force_stiffness_derivative(x_);
-  D.rightCols(D.cols() - 4) = grips_.force_offset_jacobian();
+  for (Index r = 0; r < regions; ++r) {
+    const Material& m = materials_[static_cast<size_t>(r)];
+    // mu and lambda are both proportional to E
+    const double E = m.youngs_modulus;
+    D.col(3 * r) = -(m.mu() / E) * g_mu.col(r) - (m.lame_lambda() / E) * g_lambda.col(r);
+    D.col(3 * r + 1) = -m.dmu_dnu() * g_mu.col(r) - m.dlambda_dnu() * g_lambda.col(r);
+    D.col(3 * r + 2) = -gravity_energy_->density_gradient(r);
+  }
+  D.col(k) = grips_.force_stiffness_derivative(x_);
+  D.rightCols(D.cols() - k - 1) = grips_.force_offset_jacobian();
   return D;
 }
 
@@ -446,7 +468,10 @@ MatX ShapeScene::parameter_sensitivity() {
 
 double ShapeScene::parameter_scale(Index k) const {
   const VecX p = parameters().to_vector();
-  if (k == 0 || k == 3 || (k == 2 && p[2] > 0.0)) return p[k];
+  const Index regions = mesh_->num_regions();
+  // per region E, nu, rho; then K; then the offsets
+  const bool material = k < 3 * regions;
+  if ((material && k % 3 == 0) || k == 3 * regions || (material && k % 3 == 2 && p[k] > 0.0)) return p[k];
   return 1.0;
 }
 
@@ -468,7 +493,7 @@ MatX ShapeScene::finite_difference_parameter_sensitivity(double h) {
   VecX steps(p0.size());
   for (Index k = 0; k < p0.size(); ++k) steps[k] = h * parameter_scale(k);
   return central_differences(p0, steps, [&](const VecX& p) {
-    apply_parameters(SceneParameters::from_vector(p, num_grips));
+    apply_parameters(SceneParameters::from_vector(p, num_grips, mesh_->num_regions()));
     return solve_perturbed(theta, x, "finite_difference_parameter_sensitivity");
   });
 }

@@ -46,6 +46,10 @@ class ShapeScene {
   /// @param[in] theta0 the reference configuration (rad), within the joint limits.
   ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const TetMesh> mesh, const Material& material,
              const Vec3& gravity, double grip_stiffness, ConstRef<VecX> theta0, const StaticsOptions& options = {});
+  /// An object of several materials: one per region of the mesh (TetMesh::element_regions).
+  ShapeScene(std::shared_ptr<const RobotModel> robot, std::shared_ptr<const TetMesh> mesh,
+             std::vector<Material> materials, const Vec3& gravity, double grip_stiffness, ConstRef<VecX> theta0,
+             const StaticsOptions& options = {});
 
   /// Grip nodes with `link` (their rest positions are taken as held at theta0). Before the first solve.
   void add_grip(const std::string& name, int link, ConstRef<VecXi> nodes);
@@ -112,7 +116,7 @@ class ShapeScene {
   /// state is restored afterwards. The reference the analytic sensitivity is tested against.
   MatX finite_difference_sensitivity(double h = 1e-6);
 
-  /// The model parameters in use: material, grip stiffness K and each grip's rigid offset.
+  /// The model parameters in use: each region's material, grip stiffness K and each grip's rigid offset.
   SceneParameters parameters() const;
   /// Change the model parameters and re-solve statics at the current theta, started from the
   /// first-order prediction x + dx/dp dp when the factorization at the current state is held (one
@@ -122,15 +126,16 @@ class ShapeScene {
   StaticsSummary set_parameters(const SceneParameters& parameters);
   /// Names of the columns of parameter_sensitivity (see scene_parameter_names).
   std::vector<std::string> parameter_names() const;
-  /// dF/dp (3n x (4 + 3 #grips)) at the current state, F = -dE/dx, p in SceneParameters::to_vector
-  /// order. Analytic: the elastic energy is linear in the Lame parameters (chained through mu(E, nu)
-  /// and lambda(E, nu)), gravity in rho, the springs in K; an offset moves the targets by R_e o.
+  /// dF/dp (3n x (3 #regions + 1 + 3 #grips)) at the current state, F = -dE/dx, p in
+  /// SceneParameters::to_vector order. Analytic: the elastic energy is linear in each region's Lame
+  /// parameters (chained through mu(E, nu) and lambda(E, nu)), gravity in each region's rho, the
+  /// springs in K; an offset moves the targets by R_e o.
   MatX parameter_force_jacobian();
-  /// dx/dp = H^-1 dF/dp (3n x (4 + 3 #grips)): 4 + 3 #grips back-substitutions with the
-  /// factorization Newton holds at the solution (factorizing only if it holds none).
+  /// dx/dp = H^-1 dF/dp (3n x (3 #regions + 1 + 3 #grips)): one back-substitution per parameter
+  /// with the factorization Newton holds at the solution (factorizing only if it holds none).
   MatX parameter_sensitivity();
   /// Central differences of x(p): parameter k stepped by +-h times its scale (E, rho, K: their
-  /// value, or 1 for rho = 0; nu and the offsets: 1), 2 (4 + 3 #grips) statics solves; the state
+  /// value, or 1 for rho = 0; nu and the offsets: 1), two statics solves per parameter; the state
   /// and parameters are restored afterwards. The reference parameter_sensitivity is tested against.
   MatX finite_difference_parameter_sensitivity(double h = 1e-6);
 
@@ -145,7 +150,10 @@ class ShapeScene {
   std::shared_ptr<const RobotModel> robot_ptr() const { return robot_; }
   const TetMesh& mesh() const { return *mesh_; }
   std::shared_ptr<const TetMesh> mesh_ptr() const { return mesh_; }
-  const Material& material() const { return material_; }
+  /// The first region's material (the only one of a mesh without regions).
+  const Material& material() const { return materials_.front(); }
+  /// One material per region of the mesh.
+  const std::vector<Material>& materials() const { return materials_; }
   const Vec3& gravity() const { return gravity_; }
   const StaticsOptions& statics_options() const { return options_; }
   /// The mass of each DOF (3n, kg): the lumped nodal masses, three times each.
@@ -194,7 +202,7 @@ class ShapeScene {
   double parameter_scale(Index k) const;
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const TetMesh> mesh_;
-  Material material_;
+  std::vector<Material> materials_;
   Vec3 gravity_;
   VecX theta0_, theta_;
   StaticsOptions options_;

@@ -5,6 +5,8 @@
 #include <pliant/energies/energy.hpp>
 #include <pliant/mesh/tet_mesh.hpp>
 
+#include <vector>
+
 namespace pliant {
 
 class GravityEnergy final : public Energy {
@@ -12,6 +14,9 @@ class GravityEnergy final : public Energy {
   /// Nodal masses m_i = sum over incident tets of rho V_e / 4.
   /// @param[in] density rho (kg/m^3), >= 0. @param[in] gravity acceleration vector (m/s^2).
   GravityEnergy(const TetMesh& mesh, double density, const Vec3& gravity);
+  /// One density per region of the mesh (TetMesh::element_regions), kg/m^3.
+  /// @throws std::invalid_argument for a wrong count or a negative or non-finite density.
+  GravityEnergy(const TetMesh& mesh, const std::vector<double>& densities, const Vec3& gravity);
 
   std::string name() const override { return "gravity"; }
   double value(const VecX& x) const override;
@@ -22,21 +27,27 @@ class GravityEnergy final : public Energy {
 
   /// #V nodal masses (kg).
   const VecX& nodal_masses() const { return masses_; }
-  /// #V nodal masses per unit density (m^3): the lumped nodal volumes, m_i = rho v_i.
-  const VecX& nodal_volumes() const { return volumes_; }
-  /// Change rho (kg/m^3), >= 0. The Hessian (zero) is unchanged.
+  /// #V lumped nodal volumes (m^3), all regions together.
+  VecX nodal_volumes() const { return volumes_.rowwise().sum(); }
+  /// Change every region's rho (kg/m^3), >= 0. The Hessian (zero) is unchanged.
   void set_density(double density);
-  double density() const { return density_; }
-  /// d(dE/dx)/d rho = -v_i g per node (size 3n, N per kg/m^3): the gradient per unit density.
-  VecX density_gradient() const;
+  /// Change each region's rho (kg/m^3), >= 0.
+  void set_densities(const std::vector<double>& densities);
+  /// The first region's density (the only one of a mesh without regions).
+  double density() const { return densities_.front(); }
+  const std::vector<double>& densities() const { return densities_; }
+  /// d(dE/dx)/d rho_r = -v_ir g per node (size 3n, N per kg/m^3): the gradient per unit density
+  /// of region r, v_ir the node's lumped volume in that region.
+  VecX density_gradient(Index region = 0) const;
   const Vec3& gravity() const { return gravity_; }
   /// Total weight |g| sum m_i (N).
   double weight() const { return masses_.sum() * gravity_.norm(); }
 
  private:
-  VecX volumes_, masses_;
+  MatX volumes_;  // #V x #regions lumped nodal volumes (m^3): m_i = sum_r rho_r v_ir
+  VecX masses_;
   Vec3 gravity_;
-  double density_ = 0.0;
+  std::vector<double> densities_;
 };
 
 }  // namespace pliant

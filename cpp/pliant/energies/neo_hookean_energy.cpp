@@ -12,12 +12,23 @@
 
 namespace pliant {
 
+namespace {
+std::shared_ptr<const TetMesh> non_null_mesh(std::shared_ptr<const TetMesh> mesh) {
+  if (!mesh) throw_invalid("NeoHookeanEnergy: mesh is null");
+  return mesh;
+}
+std::vector<Material> one_per_region(const std::shared_ptr<const TetMesh>& mesh, const Material& material) {
+  return std::vector<Material>(static_cast<size_t>(non_null_mesh(mesh)->num_regions()), material);
+}
+}  // namespace
+
 NeoHookeanEnergy::NeoHookeanEnergy(std::shared_ptr<const TetMesh> mesh, const Material& material)
-    : mesh_(std::move(mesh)), material_(material) {
-  if (!mesh_) throw_invalid("NeoHookeanEnergy: mesh is null");
-  material_.validate();
-  mu_ = material_.mu();
-  lambda_ = material_.lame_lambda();
+    : NeoHookeanEnergy(mesh, one_per_region(mesh, material)) {}
+
+NeoHookeanEnergy::NeoHookeanEnergy(std::shared_ptr<const TetMesh> mesh, const std::vector<Material>& materials)
+    : mesh_(non_null_mesh(std::move(mesh))) {
+  set_materials(materials);
+  revision_ = 0;
   const auto& X = mesh_->rest_positions();
   const auto& T = mesh_->tets();
   shapes_.reserve(static_cast<size_t>(mesh_->num_tets()));
@@ -37,30 +48,32 @@ double NeoHookeanEnergy::element_energy(Index e, const VecX& x, Vec12* grad, Mat
                                         bool project_psd) const {
   const auto& s = shapes_[static_cast<size_t>(e)];
   const Mat3 F = deformation_gradient(e, x);
-  const double psi = neo_hookean_density(F, mu_, lambda_);
+  const auto r = static_cast<size_t>(mesh_->element_regions()[e]);
+  const double mu = mu_[r], lambda = lambda_[r];
+  const double psi = neo_hookean_density(F, mu, lambda);
   if (!std::isfinite(psi) || (grad == nullptr && hess == nullptr)) return s.volume * psi;
   if (grad != nullptr) {
-    const Mat3 P = neo_hookean_stress(F, mu_, lambda_);
+    const Mat3 P = neo_hookean_stress(F, mu, lambda);
     for (int a = 0; a < 4; ++a) grad->segment<3>(3 * a) = s.volume * P * s.grad.row(a).transpose();
   }
   if (hess != nullptr) {
     if (project_psd) {
       const Mat9x12 D = s.dF_dx();
-      const Mat9 dP = pliant::project_psd(neo_hookean_stress_derivative(F, mu_, lambda_));
+      const Mat9 dP = pliant::project_psd(neo_hookean_stress_derivative(F, mu, lambda));
       *hess = s.volume * D.transpose() * dP * D;
     } else {
       // dP/dF = mu I + (mu - lambda ln J) G_il G_kj + lambda G_ij G_kl contracted with the shape
       // gradients n_a gives, with u_a = G n_a, the 3 x 3 blocks
       //   H_ab = V (mu (n_a . n_b) I + (mu - lambda ln J) u_b u_a^T + lambda u_a u_b^T)
       const Mat3 G = F.inverse().transpose();
-      const double c = mu_ - lambda_ * std::log(F.determinant());
+      const double c = mu - lambda * std::log(F.determinant());
       Eigen::Matrix<double, 3, 4> u;
       for (int a = 0; a < 4; ++a) u.col(a) = G * s.grad.row(a).transpose();
       for (int a = 0; a < 4; ++a)
         for (int b = a; b < 4; ++b) {
           Mat3 B = (c * s.volume) * u.col(b) * u.col(a).transpose() +
-                   (lambda_ * s.volume) * u.col(a) * u.col(b).transpose();
-          B.diagonal().array() += mu_ * s.volume * s.grad.row(a).dot(s.grad.row(b));
+                   (lambda * s.volume) * u.col(a) * u.col(b).transpose();
+          B.diagonal().array() += mu * s.volume * s.grad.row(a).dot(s.grad.row(b));
           hess->block<3, 3>(3 * a, 3 * b) = B;
           if (b != a) hess->block<3, 3>(3 * b, 3 * a) = B.transpose();
         }
@@ -161,17 +174,32 @@ void NeoHookeanEnergy::add_hessian(const VecX& x, BlockAssembler& H, bool projec
 }
 
 void NeoHookeanEnergy::set_material(const Material& material) {
-  material.validate();
-  if (material.youngs_modulus != material_.youngs_modulus || material.poisson_ratio != material_.poisson_ratio)
-    ++revision_;  // the density is not this term's: it leaves the Hessian alone
-  material_ = material;
-  mu_ = material_.mu();
-  lambda_ = material_.lame_lambda();
+  set_materials(std::vector<Material>(static_cast<size_t>(mesh_->num_regions()), material));
 }
 
-void NeoHookeanEnergy::add_lame_gradients(const VecX& x, VecX& g_mu, VecX& g_lambda) const {
-  PLIANT_CHECK_SIZE(g_mu.size(), x.size(), "NeoHookeanEnergy.add_lame_gradients: size of g_mu");
-  PLIANT_CHECK_SIZE(g_lambda.size(), x.size(), "NeoHookeanEnergy.add_lame_gradients: size of g_lambda");
+void NeoHookeanEnergy::set_materials(const std::vector<Material>& materials) {
+  PLIANT_CHECK_SIZE(static_cast<Index>(materials.size()), mesh_->num_regions(),
+                    "NeoHookeanEnergy: number of materials (one per region of the mesh)");
+  for (const Material& m : materials) m.validate();
+  bool changed = materials_.size() != materials.size();
+  for (size_t r = 0; r < materials.size() && !changed; ++r)
+    changed = materials[r].youngs_modulus != materials_[r].youngs_modulus ||
+              materials[r].poisson_ratio != materials_[r].poisson_ratio;
+  if (changed) ++revision_;  // the density is not this term's: it leaves the Hessian alone
+  materials_ = materials;
+  mu_.clear();
+  lambda_.clear();
+  for (const Material& m : materials_) {
+    mu_.push_back(m.mu());
+    lambda_.push_back(m.lame_lambda());
+  }
+}
+
+void NeoHookeanEnergy::add_lame_gradients(const VecX& x, MatX& g_mu, MatX& g_lambda) const {
+  PLIANT_CHECK_SIZE(g_mu.rows(), x.size(), "NeoHookeanEnergy.add_lame_gradients: rows of g_mu");
+  PLIANT_CHECK_SIZE(g_lambda.rows(), x.size(), "NeoHookeanEnergy.add_lame_gradients: rows of g_lambda");
+  PLIANT_CHECK_SIZE(g_mu.cols(), mesh_->num_regions(), "NeoHookeanEnergy.add_lame_gradients: columns of g_mu");
+  PLIANT_CHECK_SIZE(g_lambda.cols(), mesh_->num_regions(), "NeoHookeanEnergy.add_lame_gradients: columns of g_lambda");
   const auto& T = mesh_->tets();
   for (Index e = 0; e < mesh_->num_tets(); ++e) {
     const auto& s = shapes_[static_cast<size_t>(e)];
@@ -185,10 +213,11 @@ void NeoHookeanEnergy::add_lame_gradients(const VecX& x, VecX& g_mu, VecX& g_lam
     // P = mu (F - F^-T) + lambda ln J F^-T: the parts of neo_hookean_stress per unit mu and lambda
     const Mat3 G = F.inverse().transpose();
     const Mat3 P_mu = F - G, P_lambda = std::log(J) * G;
+    const Index r = mesh_->element_regions()[e];
     for (int a = 0; a < 4; ++a) {
       const Vec3 n = s.volume * s.grad.row(a).transpose();
-      g_mu.segment<3>(3 * T(e, a)) += P_mu * n;
-      g_lambda.segment<3>(3 * T(e, a)) += P_lambda * n;
+      g_mu.col(r).segment<3>(3 * T(e, a)) += P_mu * n;
+      g_lambda.col(r).segment<3>(3 * T(e, a)) += P_lambda * n;
     }
   }
 }
@@ -214,7 +243,8 @@ MatX NeoHookeanEnergy::stresses(const VecX& x) const {
   MatX P(mesh_->num_tets(), 9);
   for (Index e = 0; e < mesh_->num_tets(); ++e) {
     const Mat3 F = deformation_gradient(e, x);
-    const Mat3 Pe = F.determinant() > 0 ? neo_hookean_stress(F, mu_, lambda_)
+    const auto r = static_cast<size_t>(mesh_->element_regions()[e]);
+    const Mat3 Pe = F.determinant() > 0 ? neo_hookean_stress(F, mu_[r], lambda_[r])
                                         : Mat3::Constant(std::numeric_limits<double>::quiet_NaN());
     P.row(e) = Eigen::Map<const Eigen::Matrix<double, 1, 9>>(Pe.data());
   }

@@ -58,6 +58,35 @@ TetMesh::TetMesh(ConstRef<MatX3> rest_positions, ConstRef<MatX4i> tets)
   }
   total_volume_ = rest_volumes_.sum();
   mean_edge_length_ = edge_sum / (6.0 * static_cast<double>(m));
+  element_regions_ = VecXi::Zero(m);
+}
+
+TetMesh::TetMesh(ConstRef<MatX3> rest_positions, ConstRef<MatX4i> tets, ConstRef<VecXi> element_regions,
+                 std::vector<std::string> region_names)
+    : TetMesh(rest_positions, tets) {
+  const Index m = num_tets();
+  const Index r = static_cast<Index>(region_names.size());
+  PLIANT_CHECK_SIZE(element_regions.size(), m, "TetMesh: size of element_regions (one per element)");
+  if (r < 1) throw_invalid("TetMesh: region_names must name at least one region");
+  for (Index k = 0; k < r; ++k) {
+    const std::string& name = region_names[static_cast<size_t>(k)];
+    if (name.empty()) throw_invalid("TetMesh: region ", k, " has an empty name");
+    if (name.find_first_of(" \t\n\r,") != std::string::npos)
+      throw_invalid("TetMesh: region name '", name, "' contains whitespace or a comma");
+    for (Index j = 0; j < k; ++j)
+      if (region_names[static_cast<size_t>(j)] == name) throw_invalid("TetMesh: region name '", name, "' is used twice");
+  }
+  std::vector<Index> count(static_cast<size_t>(r), 0);
+  for (Index e = 0; e < m; ++e) {
+    const Index g = element_regions[e];
+    if (g < 0 || g >= r) throw_invalid("TetMesh: element ", e, " is in region ", g, ", outside [0, ", r, ")");
+    ++count[static_cast<size_t>(g)];
+  }
+  for (Index k = 0; k < r; ++k)
+    if (count[static_cast<size_t>(k)] == 0)
+      throw_invalid("TetMesh: region '", region_names[static_cast<size_t>(k)], "' has no element");
+  element_regions_ = element_regions;
+  region_names_ = std::move(region_names);
 }
 
 MatX3i TetMesh::boundary_faces() const {

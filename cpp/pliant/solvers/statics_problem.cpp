@@ -78,7 +78,7 @@ double StaticsProblem::reference_force() const {
     if (auto g = std::dynamic_pointer_cast<GravityEnergy>(e)) weight += g->weight();
     if (auto nh = std::dynamic_pointer_cast<NeoHookeanEnergy>(e)) {
       const double h = nh->mesh().mean_edge_length();
-      elastic = std::max(elastic, nh->material().youngs_modulus * h * h);
+      for (const Material& m : nh->materials()) elastic = std::max(elastic, m.youngs_modulus * h * h);
     }
   }
   if (weight > 0.0) return weight;

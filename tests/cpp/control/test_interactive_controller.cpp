@@ -366,7 +366,7 @@ TEST(InteractiveController, NewParametersResolveTheObjectWhereTheRobotIsAndItRet
   auto scene = bar_scene();
   const SceneParameters model = scene->parameters();
   SceneParameters softer = model;
-  softer.material.youngs_modulus *= 0.5;  // the real foam, say, half as stiff: it sags more
+  softer.materials[0].youngs_modulus *= 0.5;  // the real foam, say, half as stiff: it sags more
   std::atomic<bool> fail_path{false};
   InteractiveController ctl(scene, {}, nullptr, gauss_newton_options());
   ctl.set_path_fault([&fail_path](const VecX&) { return fail_path.load(); });
@@ -399,13 +399,13 @@ TEST(InteractiveController, NewParametersResolveTheObjectWhereTheRobotIsAndItRet
   const auto published = ctl.published_twin();
   EXPECT_EQ(published->theta(), last.theta);
   EXPECT_LT(max_node_distance(published->positions(), last.x), 1e-12);
-  EXPECT_EQ(published->parameters().material.youngs_modulus, softer.material.youngs_modulus);
+  EXPECT_EQ(published->parameters().materials[0].youngs_modulus, softer.materials[0].youngs_modulus);
 
   // parameters the object has no equilibrium under (here: statics along the path made to fail)
   // are refused with a reason, and the previous ones kept
   fail_path = true;
   SceneParameters stiffer = model;
-  stiffer.material.youngs_modulus *= 3.0;
+  stiffer.materials[0].youngs_modulus *= 3.0;
   ctl.set_parameters(stiffer);
   ASSERT_TRUE(wait_for_state(ctl, 10.0, [](const ControllerState& s) { return !s.parameters_error.empty(); }));
   const ControllerState refused = ctl.state();
@@ -419,7 +419,7 @@ TEST(InteractiveController, NewParametersResolveTheObjectWhereTheRobotIsAndItRet
   bad.grip_offsets.pop_back();
   EXPECT_THROW(ctl.set_parameters(bad), std::invalid_argument);
   bad = model;
-  bad.material.youngs_modulus = -1.0;
+  bad.materials[0].youngs_modulus = -1.0;
   EXPECT_THROW(ctl.set_parameters(bad), std::invalid_argument);
   ctl.stop();
   EXPECT_LT(max_node_distance(scene->positions(), ctl.state().x), 1e-12);

@@ -13,7 +13,7 @@ const VecX kBent = (VecX(4) << 0.1, 0.2, 0.05, -0.2).finished();
 
 SceneParameters offset_parameters(const ShapeScene& scene) {
   SceneParameters p = scene.parameters();
-  p.material = Material{42e3, 0.35, 55.0};
+  p.materials = {Material{42e3, 0.35, 55.0}};
   p.grip_offsets[0] = Vec3(0.002, -0.001, 0.003);
   p.grip_offsets[1] = Vec3(-0.001, 0.002, 0.0);
   return p;
@@ -57,10 +57,10 @@ TEST(ShapeScene, ShapeDependsOnDensityAndModulusOnlyThroughTheirRatioWithStiffGr
   const MatX S = scene->parameter_sensitivity();
   const SceneParameters p = scene->parameters();
   const VecX along_scaling =
-      S.col(0) * p.material.youngs_modulus + S.col(2) * p.material.density + S.col(3) * p.grip_stiffness;
-  ASSERT_GT(S.col(0).norm() * p.material.youngs_modulus, 1e-4);
+      S.col(0) * p.materials[0].youngs_modulus + S.col(2) * p.materials[0].density + S.col(3) * p.grip_stiffness;
+  ASSERT_GT(S.col(0).norm() * p.materials[0].youngs_modulus, 1e-4);
   // exactly so at an exact equilibrium; here up to the statics residual (1e-6 of the weight)
-  EXPECT_LT(along_scaling.norm(), 1e-5 * S.col(0).norm() * p.material.youngs_modulus);
+  EXPECT_LT(along_scaling.norm(), 1e-5 * S.col(0).norm() * p.materials[0].youngs_modulus);
 }
 
 TEST(ShapeScene, SetParametersReachesTheEquilibriumOfASceneBuiltWithThem) {
@@ -74,7 +74,7 @@ TEST(ShapeScene, SetParametersReachesTheEquilibriumOfASceneBuiltWithThem) {
   EXPECT_EQ(scene->theta(), kBent);
   EXPECT_GT(max_node_distance(scene->positions(), before), 1e-3);  // the offsets alone move it by mm
 
-  auto fresh = std::make_shared<ShapeScene>(scene->robot_ptr(), scene->mesh_ptr(), p.material, scene->gravity(),
+  auto fresh = std::make_shared<ShapeScene>(scene->robot_ptr(), scene->mesh_ptr(), p.materials, scene->gravity(),
                                             p.grip_stiffness, scene->theta0());
   for (const Grip& g : scene->grips().grips()) fresh->add_grip(g.name, g.link, g.nodes);
   for (Index e = 0; e < 2; ++e) fresh->grips().set_offset(e, p.grip_offsets[static_cast<size_t>(e)]);
@@ -105,7 +105,10 @@ TEST(ShapeScene, AFailedParameterChangeRestoresTheParametersAndTheState) {
   bad.grip_offsets.pop_back();
   EXPECT_THROW(scene->set_parameters(bad), std::invalid_argument);
   bad = scene->parameters();
-  bad.material.poisson_ratio = 0.5;
+  bad.materials[0].poisson_ratio = 0.5;
+  EXPECT_THROW(scene->set_parameters(bad), std::invalid_argument);
+  bad = scene->parameters();
+  bad.materials.push_back(Material{});  // the bar has one region
   EXPECT_THROW(scene->set_parameters(bad), std::invalid_argument);
   bad = scene->parameters();
   bad.grip_stiffness = -1.0;
@@ -114,6 +117,59 @@ TEST(ShapeScene, AFailedParameterChangeRestoresTheParametersAndTheState) {
   bad.grip_offsets[1] = Vec3(0.0, std::nan(""), 0.0);
   EXPECT_THROW(scene->set_parameters(bad), std::invalid_argument);
   EXPECT_EQ(scene->parameters().to_vector(), p);
+}
+
+// The test bar with its middle third a second material (a stiffer insert, say).
+std::shared_ptr<ShapeScene> two_material_bar(const StaticsOptions& statics) {
+  auto plain = bar_scene(1.0, true, statics);
+  const TetMesh& m = plain->mesh();
+  VecXi regions(m.num_tets());
+  for (Index e = 0; e < m.num_tets(); ++e) {
+    double cy = 0.0;
+    for (int a = 0; a < 4; ++a) cy += m.rest_positions()(m.tets()(e, a), 1) / 4.0;
+    regions[e] = std::abs(cy) < 0.05 ? 1 : 0;
+  }
+  auto mesh = std::make_shared<const TetMesh>(m.rest_positions(), m.tets(), regions,
+                                              std::vector<std::string>{"foam", "insert"});
+  auto scene = std::make_shared<ShapeScene>(plain->robot_ptr(), mesh,
+                                            std::vector<Material>{Material{42e3, 0.35, 55.0}, Material{90e3, 0.25, 30.0}},
+                                            plain->gravity(), plain->grips().stiffness(), plain->theta0(), statics);
+  for (const Grip& g : plain->grips().grips()) scene->add_grip(g.name, g.link, g.nodes);
+  EXPECT_TRUE(scene->solve_reference().converged());
+  return scene;
+}
+
+TEST(ShapeScene, ParameterSensitivityPerMaterialRegion) {
+  StaticsOptions tight;
+  tight.relative_tolerance = 1e-9;
+  auto scene = two_material_bar(tight);
+  ASSERT_TRUE(scene->solve(kBent).converged());
+  const std::vector<std::string> names = scene->parameter_names();
+  ASSERT_EQ(names.size(), 13u);  // 2 x (E, nu, rho), K, 2 x 3 offsets
+  EXPECT_EQ(names[0], "youngs_modulus_foam");
+  EXPECT_EQ(names[4], "poisson_ratio_insert");
+  EXPECT_EQ(names[6], "grip_stiffness");
+  const MatX S = scene->parameter_sensitivity();
+  ASSERT_EQ(S.cols(), 13);
+  const MatX F = scene->finite_difference_parameter_sensitivity(1e-5);
+  for (Index k = 0; k < 7; ++k) {
+    SCOPED_TRACE(names[static_cast<size_t>(k)]);
+    ASSERT_GT(F.col(k).norm(), 0.0);
+    EXPECT_LT(relative_error(S.col(k), F.col(k)), 1e-5) << S.col(k).norm() << " vs " << F.col(k).norm();
+  }
+  // the two regions' E act differently: the insert's cannot stand in for the foam's
+  EXPECT_LT(std::abs(S.col(0).normalized().dot(S.col(3).normalized())), 0.99);
+  // a scene of one material equal to both is the one-region bar
+  SceneParameters same = scene->parameters();
+  same.materials = {Material{50e3, 0.3, 40}, Material{50e3, 0.3, 40}};
+  ASSERT_TRUE(scene->set_parameters(same).converged());
+  auto plain = bar_scene(1.0, true, tight);
+  ASSERT_TRUE(plain->solve(kBent).converged());
+  EXPECT_LT(max_node_distance(scene->positions(), plain->positions()), 1e-7);
+  // one material for a two-region mesh is refused, naming the count
+  SceneParameters one = scene->parameters();
+  one.materials.pop_back();
+  EXPECT_THROW(scene->set_parameters(one), std::invalid_argument);
 }
 
 }  // namespace

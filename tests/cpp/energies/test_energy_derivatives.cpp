@@ -141,8 +141,9 @@ TEST(NeoHookeanEnergy, LameGradientsAreTheParameterDerivativesOfTheGradient) {
   const Material m{50e3, 0.3, 40};
   NeoHookeanEnergy E(mesh, m);
   const VecX x = perturbed(flatten(mesh->rest_positions()), 0.002, 4);
-  VecX g_mu = VecX::Zero(x.size()), g_lambda = VecX::Zero(x.size());
-  E.add_lame_gradients(x, g_mu, g_lambda);
+  MatX G_mu = MatX::Zero(x.size(), 1), G_lambda = MatX::Zero(x.size(), 1);
+  E.add_lame_gradients(x, G_mu, G_lambda);
+  const VecX g_mu = G_mu.col(0), g_lambda = G_lambda.col(0);
   ASSERT_GT(g_mu.norm(), 0.0);
   ASSERT_GT(g_lambda.norm(), 0.0);
   // the energy is linear in (mu, lambda): the parts add up to the gradient
@@ -163,6 +164,103 @@ TEST(NeoHookeanEnergy, LameGradientsAreTheParameterDerivativesOfTheGradient) {
   E.set_material(Material{2 * m.youngs_modulus, m.poisson_ratio, 80.0});
   EXPECT_NE(E.hessian_revision(), revision);
   EXPECT_THROW(E.set_material(Material{m.youngs_modulus, 0.5, 40}), std::invalid_argument);
+}
+
+// The small box's two cells as two regions: x < 0 soft, x >= 0 stiff.
+std::shared_ptr<const TetMesh> two_region_box() {
+  const TetMesh one = make_box(Vec3(0.04, 0.02, 0.02), {2, 1, 1});
+  VecXi regions(one.num_tets());
+  for (Index e = 0; e < one.num_tets(); ++e) {
+    double cx = 0.0;
+    for (int a = 0; a < 4; ++a) cx += one.rest_positions()(one.tets()(e, a), 0) / 4.0;
+    regions[e] = cx < 0.0 ? 0 : 1;
+  }
+  return std::make_shared<const TetMesh>(one.rest_positions(), one.tets(), regions,
+                                         std::vector<std::string>{"soft", "stiff"});
+}
+
+TEST(NeoHookeanEnergy, EachRegionHasItsMaterial) {
+  auto mesh = two_region_box();
+  ASSERT_EQ(mesh->num_regions(), 2);
+  const std::vector<Material> materials{Material{20e3, 0.25, 30}, Material{80e3, 0.4, 60}};
+  NeoHookeanEnergy E(mesh, materials);
+  const VecX x = perturbed(flatten(mesh->rest_positions()), 0.002, 7);
+  EXPECT_LT(gradient_fd_error(E, x, 1e-8), 1e-6);
+  // the energy is the sum of each region's elements under its own material
+  double expected = 0.0;
+  for (size_t r = 0; r < 2; ++r) {
+    NeoHookeanEnergy whole(mesh, materials[r]);
+    for (Index e = 0; e < mesh->num_tets(); ++e)
+      if (mesh->element_regions()[e] == static_cast<Index>(r)) expected += whole.element_energy(e, x, nullptr, nullptr, false);
+  }
+  EXPECT_NEAR(E.value(x), expected, 1e-12 * std::abs(expected));
+  // per-region Lame gradients: the derivative of the gradient in each region's E alone
+  MatX g_mu = MatX::Zero(x.size(), 2), g_lambda = MatX::Zero(x.size(), 2);
+  E.add_lame_gradients(x, g_mu, g_lambda);
+  for (size_t r = 0; r < 2; ++r) {
+    SCOPED_TRACE(mesh->region_names()[r]);
+    const Material m = materials[r];
+    auto set_E = [&](NeoHookeanEnergy& t, double v) {
+      std::vector<Material> changed = materials;
+      changed[r].youngs_modulus = v;
+      t.set_materials(changed);
+    };
+    const VecX dE = fd_parameter_gradient(E, set_E, m.youngs_modulus, 1e-3 * m.youngs_modulus, x);
+    ASSERT_GT(dE.norm(), 0.0);
+    const VecX analytic = (m.mu() / m.youngs_modulus) * g_mu.col(static_cast<Index>(r)) +
+                          (m.lame_lambda() / m.youngs_modulus) * g_lambda.col(static_cast<Index>(r));
+    EXPECT_LT(testing::relative_error(analytic, dE), 1e-8);
+  }
+  EXPECT_THROW(E.set_materials({materials[0]}), std::invalid_argument);
+  EXPECT_THROW(NeoHookeanEnergy(mesh, std::vector<Material>{materials[0]}), std::invalid_argument);
+}
+
+TEST(TetMesh, RegionLabelsAreValidated) {
+  const TetMesh one = make_box(Vec3(0.04, 0.02, 0.02), {2, 1, 1});
+  const VecXi zeros = VecXi::Zero(one.num_tets());
+  EXPECT_EQ(one.num_regions(), 1);
+  EXPECT_TRUE(one.region_names().empty());
+  EXPECT_EQ(one.element_regions(), zeros);
+  using Names = std::vector<std::string>;
+  auto make = [&](const VecXi& r, const Names& n) { return TetMesh(one.rest_positions(), one.tets(), r, n); };
+  EXPECT_EQ(make(zeros, {"foam"}).num_regions(), 1);
+  EXPECT_THROW(make(zeros, {"a", "b"}), std::invalid_argument);    // region b has no element
+  EXPECT_THROW(make(zeros.head(3), {"a"}), std::invalid_argument);  // one label per element
+  VecXi outside = zeros;
+  outside[2] = 5;
+  EXPECT_THROW(make(outside, {"a"}), std::invalid_argument);
+  EXPECT_THROW(make(zeros, {}), std::invalid_argument);
+  EXPECT_THROW(make(zeros, {"two words"}), std::invalid_argument);
+  VecXi halves = zeros;
+  halves.tail(3).setOnes();
+  EXPECT_THROW(make(halves, {"a", "a"}), std::invalid_argument);
+  EXPECT_EQ(make(halves, {"a", "b"}).num_regions(), 2);
+}
+
+TEST(GravityEnergy, EachRegionHasItsDensity) {
+  auto mesh = two_region_box();
+  GravityEnergy E(*mesh, std::vector<double>{30.0, 60.0}, Vec3(0, 0, -9.81));
+  double expected = 0.0;
+  for (Index e = 0; e < mesh->num_tets(); ++e)
+    expected += (mesh->element_regions()[e] == 0 ? 30.0 : 60.0) * mesh->rest_volumes()[e];
+  EXPECT_NEAR(E.nodal_masses().sum(), expected, 1e-15);
+  const VecX x = flatten(mesh->rest_positions());
+  for (Index r = 0; r < 2; ++r) {
+    auto set = [&](GravityEnergy& t, double rho) {
+      std::vector<double> d{30.0, 60.0};
+      d[static_cast<size_t>(r)] = rho;
+      t.set_densities(d);
+    };
+    const VecX fd = fd_parameter_gradient(E, set, r == 0 ? 30.0 : 60.0, 1.0, x);
+    ASSERT_GT(fd.norm(), 0.0);
+    EXPECT_LT(testing::relative_error(E.density_gradient(r), fd), 1e-12);
+  }
+  EXPECT_LT(testing::relative_error(E.density_gradient(0) + E.density_gradient(1),
+                                    GravityEnergy(TetMesh(mesh->rest_positions(), mesh->tets()), 1.0, Vec3(0, 0, -9.81))
+                                        .density_gradient()),
+            1e-14);
+  EXPECT_THROW(E.set_densities({1.0}), std::invalid_argument);
+  EXPECT_THROW(E.density_gradient(2), std::out_of_range);
 }
 
 TEST(GravityEnergy, DensityGradientIsTheDerivativeOfTheGradient) {
