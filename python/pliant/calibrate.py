@@ -62,8 +62,20 @@ DEFAULT_BOUNDS = {
     "grip_stiffness": (1e-3, 1e12),
     "grip_offset": (-0.05, 0.05),
 }
-#: Short names accepted for the parameters (``--fit E,nu,rho``).
+#: Short names accepted for the parameters (``--fit E,nu,rho``; ``E_insert`` for the region
+#: ``insert`` of an object of several materials).
 ALIASES = {"E": "youngs_modulus", "nu": "poisson_ratio", "rho": "density", "K": "grip_stiffness"}
+MATERIAL_KINDS = ("youngs_modulus", "poisson_ratio", "density")
+
+
+def _full_name(raw: str) -> str:
+    """A parameter's name from a name or alias: E -> youngs_modulus, E_insert -> youngs_modulus_insert."""
+    if raw in ALIASES:
+        return ALIASES[raw]
+    short, _, region = raw.partition("_")
+    if region and short in ("E", "nu", "rho"):
+        return f"{ALIASES[short]}_{region}"
+    return raw
 #: Offsets are fitted in millimetres, the positive parameters by their logarithm: steps of
 #: comparable size in every direction, whatever the units.
 OFFSET_SCALE = 1e-3
@@ -423,18 +435,23 @@ def _check_solved(summary, what: str) -> None:
 
 def parameter_selection(core, fit) -> list[tuple[int, str]]:
     """(flat index, name) of the parameters named by ``fit`` (names or aliases, e.g. "E",
-    "grip_offset_left" for its three components, "grip_offset_left_x" for one)."""
+    "E_insert" for the region ``insert`` of an object of several materials, "grip_offset_left"
+    for its three components, "grip_offset_left_x" for one)."""
     names = list(core.parameter_names())
     grips = list(core.grip_names())
+    regions = list(core.region_names) if len(core.materials) > 1 else []
     if isinstance(fit, str):
         fit = [f for f in fit.split(",")]
     out = []
     for raw in fit:
-        key = ALIASES.get(raw.strip(), raw.strip())
+        key = _full_name(raw.strip())
         picked = [key] if key in names else [f"{key}_{a}" for a in "xyz"] if f"{key}_x" in names else []
         if not picked:
-            choices = ["E", "nu", "rho", "grip_stiffness"] + [f"grip_offset_{g}" for g in grips]
-            raise ValueError(f"unknown parameter {raw.strip()!r} to fit; choose from {', '.join(choices)} "
+            materials = ([f"{s}_{r}" for r in regions for s in ("E", "nu", "rho")] if regions else ["E", "nu", "rho"])
+            choices = materials + ["grip_stiffness"] + [f"grip_offset_{g}" for g in grips]
+            why = (f"the object has {len(regions)} material regions ({', '.join(regions)}): name the region, "
+                   if regions and key in MATERIAL_KINDS else "")
+            raise ValueError(f"unknown parameter {raw.strip()!r} to fit; {why}choose from {', '.join(choices)} "
                              f"(or one component, e.g. grip_offset_{grips[0]}_x)")
         for name in picked:
             if any(name == n for _, n in out):
@@ -446,7 +463,9 @@ def parameter_selection(core, fit) -> list[tuple[int, str]]:
 
 
 def _kind(name: str) -> str:
-    return "grip_offset" if name.startswith("grip_offset_") else name
+    if name.startswith("grip_offset_"):
+        return "grip_offset"
+    return next((k for k in MATERIAL_KINDS if name == k or name.startswith(k + "_")), name)
 
 
 @dataclass
@@ -532,7 +551,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
                          f"{len(names)} parameters")
     p_full = np.asarray(core0.parameters.to_vector(), dtype=np.float64)
     for name, value in (initial or {}).items():
-        key = ALIASES.get(name, name)
+        key = _full_name(name)
         if key not in names:
             raise ValueError(f"calibrate: initial value for {name!r}, which is not fitted ({', '.join(names)})")
         p_full[index[names.index(key)]] = float(value)
@@ -552,7 +571,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
     def params_from(u):
         p = p_full.copy()
         p[index] = [t.to_p(v) for t, v in zip(transforms, u)]
-        return core0.parameters.from_vector(p, num_grips)
+        return core0.parameters.from_vector(p, num_grips, len(core0.materials))
 
     u = np.clip([t.to_u(p_full[i]) for t, i in zip(transforms, index)], lo, hi)
     # one scene per pose, each staying at its configuration while the parameters move

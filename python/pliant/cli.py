@@ -636,8 +636,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--scene", default="bar", metavar="bar|frame|FILE",
                    help="bar (default), frame, or a scene file (YAML): the model to fit")
     c.add_argument("--fit", default="E", metavar="NAMES",
-                   help="comma-separated: E, nu, rho, grip_stiffness, grip_offset_<grip> (3 components) or "
-                        "grip_offset_<grip>_x (one); default %(default)s")
+                   help="comma-separated: E, nu, rho (E_<region>, ... for an object of several materials), "
+                        "grip_stiffness, grip_offset_<grip> (3 components) or grip_offset_<grip>_x (one); "
+                        "default %(default)s")
     c.add_argument("--initial", metavar="NAME=VALUE,...", help="starting values (SI) instead of the scene's")
     c.add_argument("--out", metavar="FILE.yaml", help="the fitted scene file (default: OBSERVATIONS-fitted.yaml)")
     c.add_argument("--max-iterations", type=int, default=50, metavar="N")

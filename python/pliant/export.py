@@ -9,9 +9,11 @@ key                    shape       meaning
 ``rest_positions``     (n, 3)      rest node positions X (m)
 ``positions``          (n, 3)      solved node positions x (m)
 ``tets``               (m, 4)      node indices, positively oriented at rest
-``youngs_modulus``     ()          E (Pa)
-``poisson_ratio``      ()          nu
-``density``            ()          rho (kg/m^3); nodal masses are rho V/4 per tet corner
+``youngs_modulus``     () or (R,)  E (Pa); (R,) per region for an object of R materials
+``poisson_ratio``      () or (R,)  nu
+``density``            () or (R,)  rho (kg/m^3); nodal masses are rho V/4 per tet corner
+``element_regions``    (m,)        region of each tet (int64), only with R > 1
+``region_names``       (R,)        the regions' names, only with R > 1
 ``gravity``            (3,)        gravitational acceleration (m/s^2)
 ``anchor_nodes``       (k,)        anchored node indices (int64; may repeat)
 ``anchor_targets``     (k, 3)      spring target points (m)
@@ -54,15 +56,28 @@ def _anchor_arrays(body):
 
 def _statics_arrays(mesh, material, gravity, x, anchor_nodes, anchor_targets, anchor_stiffness, fixed_nodes,
                     status: str, residual: float) -> dict:
-    """The documented statics keys of an .npz export."""
-    return dict(
+    """The documented statics keys of an .npz export; ``material`` is one Material or a list of
+    one per region of the mesh."""
+    if isinstance(material, (list, tuple)) and len(material) > 1:
+        per_region = dict(
+            youngs_modulus=np.array([m.youngs_modulus for m in material]),
+            poisson_ratio=np.array([m.poisson_ratio for m in material]),
+            density=np.array([m.density for m in material]),
+            element_regions=np.asarray(mesh.element_regions, dtype=np.int64),
+            region_names=np.array(list(mesh.region_names)),
+        )
+        material = material[0]
+    else:
+        material = material[0] if isinstance(material, (list, tuple)) else material
+        per_region = {}
+    return per_region | dict(
         format_version=np.int64(NPZ_FORMAT_VERSION),
         rest_positions=mesh.rest_positions,
         positions=np.asarray(x),
         tets=mesh.tets,
-        youngs_modulus=np.float64(material.youngs_modulus),
-        poisson_ratio=np.float64(material.poisson_ratio),
-        density=np.float64(material.density),
+        youngs_modulus=per_region.get("youngs_modulus", np.float64(material.youngs_modulus)),
+        poisson_ratio=per_region.get("poisson_ratio", np.float64(material.poisson_ratio)),
+        density=per_region.get("density", np.float64(material.density)),
         gravity=np.asarray(gravity, dtype=np.float64),
         anchor_nodes=np.asarray(anchor_nodes, dtype=np.int64),
         anchor_targets=np.asarray(anchor_targets, dtype=np.float64).reshape(-1, 3),
@@ -156,7 +171,7 @@ def export_scene(path: str | PathLike, scene, objective=None, **extra) -> None:
     target_positions = np.concatenate(t_pos) if t_pos else np.zeros((0, 3))
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        arrays = _statics_arrays(scene.mesh, scene.material, scene.gravity, x, gripped, core.grip_targets,
+        arrays = _statics_arrays(scene.mesh, scene.materials, scene.gravity, x, gripped, core.grip_targets,
                                  np.float64(core.grip_stiffness), core.solver.fixed_nodes,
                                  core.last_summary.status.name if core.solved else "NOT_SOLVED", residual)
         arrays.update(

@@ -21,7 +21,8 @@ file are ignored, and cell data is filtered to the tetrahedra.
 Format-specific labels travel as data arrays with reserved names:
 
 * Gmsh: ``cell_data["gmsh:physical"]`` (physical group tag, 0 = none) and
-  ``cell_data["gmsh:entity"]`` (elementary volume tag), both int64; other
+  ``cell_data["gmsh:entity"]`` (elementary volume tag), both int64, with the
+  names of the 3-D physical groups in ``TetMeshData.physical_names``; other
   arrays are stored as ``$NodeData`` / ``$ElementData`` (1, 3 or 9
   components, read back as float64).
 * Medit: ``point_data["medit:ref"]`` and ``cell_data["medit:ref"]`` (int64);
@@ -106,12 +107,15 @@ class TetMeshData:
         tets: int64 (m, 4) 0-based vertex indices, C-contiguous.
         point_data: per-vertex arrays, shape (n,) or (n, k).
         cell_data: per-tetrahedron arrays, shape (m,) or (m, k).
+        physical_names: Gmsh ``$PhysicalNames`` of volumes, tag -> name
+            (empty for other formats).
     """
 
     points: np.ndarray
     tets: np.ndarray
     point_data: ArrayDict = field(default_factory=dict)
     cell_data: ArrayDict = field(default_factory=dict)
+    physical_names: dict[int, str] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------
@@ -136,6 +140,7 @@ def write_tet_mesh(
     tets: np.ndarray,
     point_data: Mapping[str, np.ndarray] | None = None,
     cell_data: Mapping[str, np.ndarray] | None = None,
+    physical_names: Mapping[int, str] | None = None,
 ) -> None:
     """Write a tetrahedral mesh, choosing the format from the suffix.
 
@@ -145,6 +150,8 @@ def write_tet_mesh(
         tets: (m, 4) integer 0-based vertex indices.
         point_data: optional name -> (n,) or (n, k) arrays.
         cell_data: optional name -> (m,) or (m, k) arrays.
+        physical_names: optional names of ``gmsh:physical`` tags; only
+            ``.msh`` stores them (other formats keep the tags alone).
 
     Raises:
         ValueError: unknown suffix, bad shapes, or data the format cannot store.
@@ -162,6 +169,9 @@ def write_tet_mesh(
         return
     if suffix not in writers:
         raise ValueError(f"{os.fspath(path)}: {_unknown_suffix(suffix)}")
+    if suffix == ".msh":
+        write_msh(path, points, tets, point_data, cell_data, physical_names=physical_names)
+        return
     writers[suffix](path, points, tets, point_data, cell_data)
 
 
@@ -469,6 +479,7 @@ class _MshState:
     volume_physical: dict[int, int] = field(default_factory=dict)
     data: list[_MshData] = field(default_factory=list)
     seen: set[str] = field(default_factory=set)
+    physical_names: dict[int, str] = field(default_factory=dict)
 
 
 def read_msh(path: PathLike) -> TetMeshData:
@@ -494,6 +505,7 @@ def read_msh(path: PathLike) -> TetMeshData:
         "Elements": _read_msh_elements,
         "NodeData": functools.partial(_read_msh_data, section="NodeData"),
         "ElementData": functools.partial(_read_msh_data, section="ElementData"),
+        "PhysicalNames": _read_msh_physical_names,
     }
     if state.version != "2.2":
         handlers["Entities"] = _read_msh_entities
@@ -504,10 +516,10 @@ def read_msh(path: PathLike) -> TetMeshData:
         name = text[1:].strip()
         handler = handlers.get(name)
         if handler is None:
-            # Unknown or irrelevant sections ($PhysicalNames, $Periodic, ...).
+            # Unknown or irrelevant sections ($Periodic, ...).
             cursor.skip_section(name)
             continue
-        if name in ("Nodes", "Elements", "Entities") and name in state.seen:
+        if name in ("Nodes", "Elements", "Entities", "PhysicalNames") and name in state.seen:
             cursor.error(number, f"duplicate ${name} section")
         state.seen.add(name)
         handler(cursor, state, number)
@@ -674,6 +686,19 @@ def _read_msh_entities(cursor: _MshLines, state: _MshState, header_line: int) ->
         state.volume_physical[tag] = cursor.to_int(line, parts[8], "a volume entity") if nphysical else 0
 
 
+def _read_msh_physical_names(cursor: _MshLines, state: _MshState, header_line: int) -> None:
+    """Record the names of 3-D physical groups (lines ``dim tag "name"``)."""
+    number, count = cursor.ints("PhysicalNames", 1, "the number of physical names")
+    for _ in range(count[0]):
+        line, text = cursor.next("PhysicalNames")
+        match = re.fullmatch(r'\s*(-?\d+)\s+(-?\d+)\s+"([^"]*)"\s*', text)
+        if match is None:
+            cursor.error(line, f'expected: dimension tag "name", got {_excerpt(text)}')
+        dim, tag, name = int(match.group(1)), int(match.group(2)), match.group(3)
+        if dim == 3:
+            state.physical_names[tag] = name
+
+
 def _read_msh_data(cursor: _MshLines, state: _MshState, header_line: int, section: str) -> None:
     """$NodeData / $ElementData: string, real and integer tags, then
     ``tag value...`` lines (integer tags: time step, components, count)."""
@@ -767,7 +792,9 @@ def _finish_msh(cursor: _MshLines, state: _MshState) -> TetMeshData:
         keep = index >= 0
         values[index[keep]] = block.values[keep]
         target[block.name] = values[:, 0] if values.shape[1] == 1 else values
-    return _mesh(points, tets, point_data, cell_data)
+    mesh = _mesh(points, tets, point_data, cell_data)
+    mesh.physical_names.update(state.physical_names)
+    return mesh
 
 
 def _lookup_tags(sorted_tags: np.ndarray, order: np.ndarray, tags: np.ndarray) -> np.ndarray:
@@ -786,6 +813,7 @@ def write_msh(
     tets: np.ndarray,
     point_data: Mapping[str, np.ndarray] | None = None,
     cell_data: Mapping[str, np.ndarray] | None = None,
+    physical_names: Mapping[int, str] | None = None,
 ) -> None:
     """Write an ASCII Gmsh MSH 4.1 file.
 
@@ -803,11 +831,16 @@ def write_msh(
         tets: (m, 4) 0-based vertex indices.
         point_data: optional name -> (n,) or (n, k) arrays.
         cell_data: optional name -> (m,) or (m, k) arrays.
+        physical_names: optional tag -> name of physical volumes, written
+            as ``$PhysicalNames``.
 
     Raises:
-        ValueError: bad shapes, labels or component counts.
+        ValueError: bad shapes, labels, names or component counts.
     """
     pts, cells, nodal, elemental = _prepare_write(points, tets, point_data, cell_data)
+    for tag, name in (physical_names or {}).items():
+        if not isinstance(tag, (int, np.integer)) or tag < 1 or not isinstance(name, str) or '"' in name or "\n" in name:
+            raise ValueError(f"physical name {tag!r}: {name!r} must be a positive tag and a name without '\"' or newlines")
     entity = elemental.pop("gmsh:entity", None)
     physical = elemental.pop("gmsh:physical", None)
     for name, labels in (("gmsh:entity", entity), ("gmsh:physical", physical)):
@@ -836,7 +869,12 @@ def write_msh(
                 raise ValueError(f"{kind} name {name!r} must not contain '\"' or newlines")
 
     n = len(pts)
-    lines = ["$MeshFormat", "4.1 0 8", "$EndMeshFormat", "$Entities", f"0 0 0 {len(volumes)}"]
+    lines = ["$MeshFormat", "4.1 0 8", "$EndMeshFormat"]
+    if physical_names:
+        lines += ["$PhysicalNames", str(len(physical_names))]
+        lines += [f'3 {int(tag)} "{name}"' for tag, name in sorted(physical_names.items())]
+        lines.append("$EndPhysicalNames")
+    lines += ["$Entities", f"0 0 0 {len(volumes)}"]
     for j, tag in enumerate(volumes):
         corners = pts[cells[inverse.reshape(-1) == j].ravel()]
         box = _format_rows(np.concatenate([corners.min(axis=0), corners.max(axis=0)])[None, :])[0]

@@ -26,6 +26,10 @@ __all__ = [
     "make_square_frame",
     "make_bar",
     "place_mesh",
+    "with_positions",
+    "with_regions",
+    "make_bar_with_insert",
+    "REGION_LABELS",
     "interpolate_on_mesh",
     "load_mesh",
     "save_mesh",
@@ -85,7 +89,55 @@ def place_mesh(mesh: TetMesh, rotation, translation) -> TetMesh:
     if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
         raise ValueError("rotation must be a proper 3 x 3 rotation matrix")
     X = mesh.rest_positions @ R.T + np.asarray(translation, dtype=np.float64)
-    return TetMesh(np.ascontiguousarray(X), mesh.tets)
+    return with_positions(mesh, X)
+
+
+def with_regions(mesh: TetMesh, element_regions, region_names) -> TetMesh:
+    """The mesh made of material regions: element e in region ``element_regions[e]`` (0-based),
+    named ``region_names[that]``."""
+    return TetMesh(np.ascontiguousarray(mesh.rest_positions), mesh.tets,
+                   np.asarray(element_regions, dtype=np.int64), list(region_names))
+
+
+def make_bar_with_insert(insert_length: float = 0.08, cells_across: int = 3) -> TetMesh:
+    """The paper's bar (:func:`make_bar`) of two materials: region ``insert``, the elements whose
+    centroid lies within ``insert_length`` / 2 of the bar's middle (e.g. a stiffer core glued in),
+    and region ``foam``, the rest."""
+    bar = make_bar(cells_across)
+    centroids = bar.rest_positions[bar.tets].mean(axis=1)
+    return with_regions(bar, (np.abs(centroids[:, 0]) < insert_length / 2).astype(np.int64), ["foam", "insert"])
+
+
+def with_positions(mesh: TetMesh, rest_positions) -> TetMesh:
+    """The same elements (and material regions) at other rest positions."""
+    X = np.ascontiguousarray(rest_positions, dtype=np.float64)
+    if mesh.region_names:
+        return TetMesh(X, mesh.tets, mesh.element_regions, mesh.region_names)
+    return TetMesh(X, mesh.tets)
+
+
+#: Cell arrays read as material-region labels, first found first: Gmsh physical volumes, Medit
+#: references, or an integer array named ``region`` (e.g. in a .vtu).
+REGION_LABELS = ("gmsh:physical", "medit:ref", "region")
+
+
+def _region_labels(path, data) -> tuple[np.ndarray, list[str]]:
+    """Each element's region (0..R-1, ordered by label) and the regions' names: the Gmsh physical
+    names where the file has them, else the labels themselves."""
+    for key in REGION_LABELS:
+        labels = data.cell_data.get(key)
+        if labels is None:
+            continue
+        labels = np.asarray(labels)
+        if labels.ndim != 1 or not np.all(np.isfinite(labels)) or not np.all(labels == np.round(labels)):
+            raise ValueError(f"{Path(path)}: cell data {key!r} must be one integer label per element")
+        if key == "gmsh:physical" and not np.any(labels):
+            continue  # no physical volumes: no regions
+        tags, index = np.unique(labels.astype(np.int64), return_inverse=True)
+        names = [data.physical_names.get(int(t), str(int(t))) for t in tags]
+        return index.reshape(-1).astype(np.int64), names
+    raise ValueError(f"{Path(path)}: the mesh has no material regions: label its elements with Gmsh physical "
+                     f"volumes, Medit references or an integer cell array 'region'")
 
 
 def interpolate_on_mesh(mesh: TetMesh, values, points) -> np.ndarray:
@@ -197,12 +249,14 @@ def make_ring(radius: float = 0.15, width: float = 0.02, thickness: float = 0.02
     return _kuhn_solid(points, corners)
 
 
-def load_mesh(path: str | PathLike, fix_orientation: bool = False) -> TetMesh:
+def load_mesh(path: str | PathLike, fix_orientation: bool = False, regions: bool = False) -> TetMesh:
     """Read a tetrahedral mesh from Gmsh ``.msh``, VTK ``.vtu`` or Medit ``.mesh`` (pliant's own
     readers), or ``.vtk``, ``.xdmf``, ``.inp`` and binary ``.msh`` (through meshio).
 
     ``fix_orientation=True`` swaps two nodes of every negatively oriented element instead of
-    rejecting it (many exporters use the opposite convention). Malformed files raise
+    rejecting it (many exporters use the opposite convention). ``regions=True`` keeps the
+    elements' material regions (see :data:`REGION_LABELS`; named by the Gmsh physical names, or
+    by their labels), and raises ValueError when the file has none. Malformed files raise
     :class:`pliant.io.MeshFormatError` (a ValueError) naming the file and line; invalid
     geometry raises ValueError naming the element.
     """
@@ -213,16 +267,30 @@ def load_mesh(path: str | PathLike, fix_orientation: bool = False) -> TetMesh:
         a, b, c, d = (X[tets[:, k]] for k in range(4))
         neg = np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) < 0
         tets[neg, 2], tets[neg, 3] = tets[neg, 3].copy(), tets[neg, 2].copy()
+    points = np.ascontiguousarray(data.points, dtype=np.float64)
+    labels, names = _region_labels(path, data) if regions else (None, None)
     try:
-        return TetMesh(np.ascontiguousarray(data.points, dtype=np.float64), tets)
+        return TetMesh(points, tets, labels, names) if regions else TetMesh(points, tets)
     except ValueError as err:
         raise ValueError(f"{Path(path)}: {err}") from None
 
 
 def save_mesh(path: str | PathLike, mesh: TetMesh, point_data=None, cell_data=None) -> None:
     """Write a mesh's rest state (with optional data arrays) as ``.msh``, ``.vtu`` or ``.mesh``,
-    or through meshio as ``.vtk``, ``.xdmf`` or ``.inp``."""
-    _io.write_tet_mesh(path, mesh.rest_positions, mesh.tets, point_data=point_data, cell_data=cell_data)
+    or through meshio as ``.vtk``, ``.xdmf`` or ``.inp``. A mesh's material regions are written
+    as labels 1, 2, ... (Gmsh physical volumes with their names, Medit references, or a
+    ``region`` cell array), so ``load_mesh(path, regions=True)`` reads them back."""
+    cell_data = dict(cell_data or {})
+    names = None
+    if mesh.region_names:
+        labels = np.asarray(mesh.element_regions, dtype=np.int64) + 1
+        suffix = Path(path).suffix.lower()
+        key = "gmsh:physical" if suffix == ".msh" else "medit:ref" if suffix == ".mesh" else "region"
+        cell_data.setdefault(key, labels)
+        if suffix == ".msh":
+            names = {k + 1: n for k, n in enumerate(mesh.region_names)}
+    _io.write_tet_mesh(path, mesh.rest_positions, mesh.tets, point_data=point_data, cell_data=cell_data,
+                       physical_names=names)
 
 
 def default_bar() -> TetMesh:

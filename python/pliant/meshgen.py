@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .mesh import (DEFAULT_BAR_FILE, DEFAULT_FRAME_FILE, make_bar, make_box, make_ring, make_square_frame,
-                   make_u_part, save_mesh)
+from .mesh import (DEFAULT_BAR_FILE, DEFAULT_FRAME_FILE, make_bar, make_bar_with_insert, make_box, make_ring,
+                   make_square_frame, make_u_part, save_mesh)
 
 #: name -> (generator, description), the recipes of meshes/README.md
 RECIPES = {
@@ -36,6 +36,10 @@ RECIPES = {
     "objects/plate.msh": (
         lambda: make_box(size=[0.32, 0.08, 0.01], cells=[32, 8, 1]),
         "make_box(size=[0.32, 0.08, 0.01], cells=[32, 8, 1])",
+    ),
+    "objects/bar_with_insert.msh": (
+        lambda: make_bar_with_insert(insert_length=0.08, cells_across=3),
+        "make_bar_with_insert(insert_length=0.08, cells_across=3): the bar, its middle 83 mm region insert",
     ),
 }
 

@@ -15,6 +15,10 @@ Format (SI units; paths relative to the file; all keys but ``object`` and ``grip
       # or: placement: {position: [0.4, 0.0, 0.3], rotation_deg: [0, 0, 90]}  (robot base frame;
       #     rotations about x, then y, then z)
       material: {youngs_modulus: 50e3, poisson_ratio: 0.3, density: 40}
+      # regions:                 # an object of several materials: one per region of the mesh (Gmsh
+      #   insert: {youngs_modulus: 150e3}  # physical volumes by name or tag, Medit references, or an
+      #                          # integer cell array 'region'); keys left out, and regions not
+      #                          # listed, take `material`'s values. Fit them as E_insert, ...
     grips:                       # what each gripper holds, in its link's frame at theta0
       left:
         link: gripper_l_grasp
@@ -56,7 +60,7 @@ _py = yaml_input.value
 
 TOP_KEYS = {"name", "robot", "theta0", "object", "grips", "stiffness", "gravity"}
 ROBOT_KEYS = {"urdf", "collision_spheres"}
-OBJECT_KEYS = {"mesh", "placement", "material"}
+OBJECT_KEYS = {"mesh", "placement", "material", "regions"}
 PLACEMENT_KEYS = {"position", "rotation_deg"}
 MATERIAL_KEYS = {"youngs_modulus", "poisson_ratio", "density"}
 GRIP_KEYS = {"link", "box", "sphere", "nodes", "offset"}
@@ -117,19 +121,34 @@ def _theta0(path, top, robot) -> np.ndarray:
     return q
 
 
-def _material(path, items) -> Material:
-    if "material" not in items:
-        return Material()
-    node = items["material"][1]
-    m = _mapping(path, node, "the material")
-    _check_keys(path, m, MATERIAL_KEYS, "the material")
-    d = Material()
-    values = {k: _number(path, m[k][1], f"material: {k}", positive=True) if k in m else getattr(d, k)
+def _material(path, items, key="material", base: Material | None = None) -> Material:
+    if key not in items:
+        return Material() if base is None else base
+    node = items[key][1]
+    m = _mapping(path, node, f"the {key}")
+    _check_keys(path, m, MATERIAL_KEYS, f"the {key}")
+    d = Material() if base is None else base
+    values = {k: _number(path, m[k][1], f"{key}: {k}", positive=True) if k in m else getattr(d, k)
               for k in MATERIAL_KEYS}
     try:
         return Material(**values)
     except ValueError as e:
-        _err(path, node, f"material: {e}")
+        _err(path, node, f"{key}: {e}")
+
+
+def _region_materials(path, items, mesh, material) -> list | None:
+    """One material per region of the mesh: `material`, with each listed region's values over it."""
+    if "regions" not in items:
+        return None
+    node = items["regions"][1]
+    listed = _mapping(path, node, "regions")
+    names = list(mesh.region_names)
+    materials = [material] * len(names)
+    for key, (knode, _) in listed.items():
+        if str(key) not in names:
+            _err(path, knode, f"regions: the mesh has no region {key!r} (it has: {', '.join(names)})")
+        materials[names.index(str(key))] = _material(path, listed, key, base=material)
+    return materials
 
 
 def _grip_specs(path, top, robot) -> list:
@@ -183,7 +202,7 @@ def _placed_mesh(path, items, robot, theta0, specs):
         _err(path, None, "object: missing key 'mesh' (the object's tetrahedral mesh file)")
     mesh_node = items["mesh"][1]
     try:
-        local = load_mesh(_file(path, mesh_node, "object: mesh"))
+        local = load_mesh(_file(path, mesh_node, "object: mesh"), regions="regions" in items)
     except (ValueError, OSError) as e:
         _err(path, mesh_node, f"object: mesh: {e}")
     placement = items["placement"][1] if "placement" in items else None
@@ -259,7 +278,7 @@ class SceneDescription:
     robot: object
     theta0: np.ndarray
     mesh: TetMesh                 #: placed in the robot's base frame at theta0 (m)
-    material: Material
+    material: Material            #: the object's material (with regions: the one regions not listed take)
     grips: list                   #: (name, link, nodes) per grip
     gravity: np.ndarray
     stiffness: float | None       #: grip stiffness (N/m); None for the default
@@ -267,6 +286,8 @@ class SceneDescription:
     info: dict = field(default_factory=dict)
     #: each grip's rigid offset (3,) in its link's frame (m), in ``grips`` order
     grip_offsets: list = field(default_factory=list)
+    #: with ``regions:``, one material per region of the mesh (``mesh.region_names`` order); else None
+    materials: list | None = None
 
 
 def read_scene_file(path) -> SceneDescription:
@@ -285,6 +306,7 @@ def read_scene_file(path) -> SceneDescription:
     specs = _grip_specs(path, top, robot)
     mesh, axis = _placed_mesh(path, obj, robot, theta0, specs)
     grips = _grip_nodes(path, specs, robot, theta0, mesh)
+    materials = _region_materials(path, obj, mesh, material)
     gravity = _point(path, top["gravity"][1], "gravity") if "gravity" in top else np.asarray(STANDARD_GRAVITY, dtype=float)
     stiffness = _number(path, top["stiffness"][1], "stiffness", positive=True) if "stiffness" in top else None
     name = str(_py(top["name"][1])) if "name" in top else Path(path).stem
@@ -294,7 +316,8 @@ def read_scene_file(path) -> SceneDescription:
         length = float(np.ptp(mesh.rest_positions @ axis))
         info.update(length=length, stations=max(3, int(round(length / 0.012)) + 1))
     offsets = [spec[5] for spec in specs]
-    return SceneDescription(path, name, robot, theta0, mesh, material, grips, gravity, stiffness, axis, info, offsets)
+    return SceneDescription(path, name, robot, theta0, mesh, material, grips, gravity, stiffness, axis, info, offsets,
+                            materials)
 
 
 # --- writing ------------------------------------------------------------------------------
@@ -314,8 +337,7 @@ def _relative(path, to_folder) -> str:
         return os.path.abspath(path)
 
 
-def _material_dict(parameters) -> dict:
-    m = parameters.material
+def _material_dict(m) -> dict:
     return {"youngs_modulus": float(m.youngs_modulus), "poisson_ratio": float(m.poisson_ratio),
             "density": float(m.density)}
 
@@ -348,7 +370,12 @@ def scene_document(scene, out_path, parameters=None, grips: dict | None = None, 
             for key in ("urdf", "collision_spheres"):
                 if key in doc["robot"]:
                     doc["robot"][key] = _relative(base / doc["robot"][key], folder)
-        obj["material"] = _material_dict(parameters)
+        materials = list(parameters.materials)
+        if len(materials) > 1:
+            # every region written out: the fit replaces them all
+            obj["regions"] = {str(r): _material_dict(m) for r, m in zip(scene.mesh.region_names, materials)}
+        else:
+            obj["material"] = _material_dict(materials[0])
         for name, o in zip(grip_names, offsets):
             g = doc["grips"][name]
             if name in grips:
@@ -372,7 +399,7 @@ def scene_document(scene, out_path, parameters=None, grips: dict | None = None, 
         "object": {
             "mesh": _relative(scene.info["mesh_file"], folder),
             "placement": {"position": [float(v) for v in t], "rotation_deg": _rotation_deg(np.asarray(R))},
-            "material": _material_dict(parameters),
+            "material": _material_dict(parameters.material),
         },
         "grips": {name: {"link": scene.robot.link_names[link],
                          **(grips[name] if name in grips else {"nodes": [int(n) for n in nodes]}),

@@ -49,13 +49,15 @@ def anchored_bar(mesh: TetMesh | None = None, hold_length: float = 0.02) -> Elas
     return body
 
 
-def grip_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY, gripped_nodes: int | None = None) -> float:
+def grip_stiffness(mesh: TetMesh, material, gravity=STANDARD_GRAVITY, gripped_nodes: int | None = None) -> float:
     """K = max(30 E h, W / (n * 1 um)) (N/m), h the mean edge length, W the object's weight, n the
     gripped nodes (default: all nodes, the weakest floor). 30 E h keeps a gripped node within 2 um
     of its gripper under the bar's weight and within 0.04 mm while the bar is bent into a strong S
     (Fig. 5), while Newton's matrix stays well conditioned (a node's own stiffness is about E h);
-    the weight floor holds the grips of a very soft object (E of a few Pa) just as tightly."""
-    return max(30.0 * material.youngs_modulus * mesh.mean_edge_length,
+    the weight floor holds the grips of a very soft object (E of a few Pa) just as tightly.
+    ``material`` is one Material, or a list of one per region (E: the stiffest region's)."""
+    stiffest = max(m.youngs_modulus for m in material) if isinstance(material, (list, tuple)) else material.youngs_modulus
+    return max(30.0 * stiffest * mesh.mean_edge_length,
                weight_floor_stiffness(mesh, material, gravity, gripped_nodes))
 
 
@@ -117,7 +119,7 @@ class Scene:
 
     robot: robots.Robot
     mesh: TetMesh
-    material: Material
+    material: Material  #: the first region's material (the only one of an object of one material)
     gravity: np.ndarray
     core: control.ShapeScene
     name: str = "scene"
@@ -131,6 +133,11 @@ class Scene:
     @property
     def theta(self) -> np.ndarray:
         return self.core.theta
+
+    @property
+    def materials(self) -> list:
+        """One material per region of the mesh, in ``mesh.region_names`` order (one for an object of one material)."""
+        return list(self.core.materials)
 
     @property
     def positions(self) -> np.ndarray:
@@ -150,9 +157,9 @@ class Scene:
     def set_parameters(self, parameters: control.SceneParameters):
         """Change the model parameters (material, grip stiffness, grip offsets) and re-solve at the
         current theta; returns the StaticsSummary (a failure keeps the previous parameters and
-        state). :attr:`material` follows."""
+        state). :attr:`material` and :attr:`materials` follow."""
         summary = self.core.set_parameters(parameters)
-        self.material = self.core.parameters.material
+        self.material = self.core.materials[0]
         return summary
 
     # --- objectives ---------------------------------------------------------------------------
@@ -235,7 +242,7 @@ class Scene:
                 clearance, clearance_link = float(dist), self.robot.link_names[link]
         else:
             d, a, b = float("inf"), "", ""
-        weight = object_weight(self.mesh, self.material, self.gravity)
+        weight = object_weight(self.mesh, self.materials, self.gravity)
         return ValidationReport(
             residual_force=float(np.max(np.linalg.norm(forces, axis=1))),
             weight=weight,
@@ -380,22 +387,26 @@ def yumi_frame(material: Material | None = None, gravity=STANDARD_GRAVITY, stiff
 
 def load_scene(path, statics: StaticsOptions | None = None, material: Material | None = None) -> Scene:
     """The scene a scene file describes (any object, any robot; format in :mod:`pliant.scene_file`),
-    solved at its theta0; ``material`` replaces the file's. Raises SceneFileError (a ValueError
+    solved at its theta0; ``material`` replaces the file's (every region's; or a list, one per
+    region of the mesh). Raises SceneFileError (a ValueError
     naming the file and line) for a bad file, RuntimeError when statics at theta0 fails."""
     import dataclasses
 
     from .scene_file import read_scene_file
 
     d = read_scene_file(path)
-    if material is not None:
-        d = dataclasses.replace(d, material=material)
+    if isinstance(material, (list, tuple)):
+        d = dataclasses.replace(d, material=material[0], materials=list(material))
+    elif material is not None:
+        d = dataclasses.replace(d, material=material, materials=None)
     held = sum(len(nodes) for _, _, nodes in d.grips)
-    K = d.stiffness if d.stiffness is not None else grip_stiffness(d.mesh, d.material, d.gravity, held)
-    core = control.ShapeScene(d.robot.model, d.mesh, d.material, d.gravity, K, d.theta0,
+    materials = d.materials if d.materials is not None else d.material
+    K = d.stiffness if d.stiffness is not None else grip_stiffness(d.mesh, materials, d.gravity, held)
+    core = control.ShapeScene(d.robot.model, d.mesh, materials, d.gravity, K, d.theta0,
                               statics if statics is not None else StaticsOptions())
     for name, link, nodes in d.grips:
         core.add_grip(name, d.robot.link_index(link), nodes)
-    scene = Scene(d.robot, d.mesh, d.material, d.gravity, core, d.name, d.axis, d.info)
+    scene = Scene(d.robot, d.mesh, core.materials[0], d.gravity, core, d.name, d.axis, d.info)
     parameters = core.parameters
     parameters.grip_offsets = [np.asarray(o, dtype=np.float64) for o in d.grip_offsets]
     summary = core.set_parameters(parameters)  # an unsolved scene: set, then solved at theta0

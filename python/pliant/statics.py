@@ -65,12 +65,17 @@ def default_anchor_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD
                weight_floor_stiffness(mesh, material, gravity, anchored_nodes))
 
 
-def object_weight(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY) -> float:
-    """The object's weight (N)."""
-    return material.density * mesh.total_volume * float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
+def object_weight(mesh: TetMesh, material, gravity=STANDARD_GRAVITY) -> float:
+    """The object's weight (N); ``material`` is one Material, or a list of one per region of the mesh."""
+    g = float(np.linalg.norm(np.asarray(gravity, dtype=np.float64)))
+    if isinstance(material, (list, tuple)):
+        volumes = np.bincount(np.asarray(mesh.element_regions), weights=np.asarray(mesh.rest_volumes),
+                              minlength=len(material))
+        return float(sum(m.density * v for m, v in zip(material, volumes))) * g
+    return material.density * mesh.total_volume * g
 
 
-def weight_floor_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD_GRAVITY,
+def weight_floor_stiffness(mesh: TetMesh, material, gravity=STANDARD_GRAVITY,
                            held_nodes: int | None = None) -> float:
     """W / (n * ANCHOR_SLIP_TOLERANCE) (N/m): the spring stiffness at which the whole weight,
     shared evenly by n held nodes (default: all nodes), moves them by the tolerance."""

@@ -28,9 +28,11 @@ def test_shipped_meshes_match_their_recipes():
     from pliant.meshgen import RECIPES
 
     for name, (make, _) in RECIPES.items():
-        shipped = pliant.load_mesh(pliant.data.mesh_path(name))
         fresh = make()
+        shipped = pliant.load_mesh(pliant.data.mesh_path(name), regions=bool(fresh.region_names))
         np.testing.assert_array_equal(shipped.tets, fresh.tets)
+        assert list(shipped.region_names) == list(fresh.region_names)
+        np.testing.assert_array_equal(shipped.element_regions, fresh.element_regions)
         np.testing.assert_allclose(shipped.rest_positions, fresh.rest_positions, rtol=0, atol=0)
     bar = pliant.default_bar()
     assert bar.num_tets == 1458

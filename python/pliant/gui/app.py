@@ -387,6 +387,13 @@ class GuiApp:
     def _say(self, message: str) -> None:
         self._message = message
 
+    def _materials_text(self, parameters) -> str:
+        """E and nu of each material region, e.g. "E 30.00 kPa, ν 0.300" (named per region when several)."""
+        materials = list(parameters.materials)
+        names = list(self.scene.mesh.region_names) if len(materials) > 1 else [""]
+        return "; ".join(f"{name + ' ' if name else ''}E {m.youngs_modulus / 1e3:.2f} kPa, ν {m.poisson_ratio:.3f}"
+                         for name, m in zip(names, materials))
+
     def _status_text(self, st) -> str:
         err = "no target" if not np.isfinite(st.error) else f"{st.error * 1e3:.2f} mm"
         busy = "restarting the optimizer…" if self.session.switching else st.status_text
@@ -395,8 +402,7 @@ class GuiApp:
         if st.parameters_version:  # a closed loop (pliant.calibrate.ClosedLoop) corrected the model
             p = self.session.parameters
             lines.append(f"model corrected {st.parameters_version}× from observations"
-                         + (f": E {p.material.youngs_modulus / 1e3:.2f} kPa, ν {p.material.poisson_ratio:.3f}"
-                            if p is not None else ""))
+                         + (": " + self._materials_text(p) if p is not None else ""))
         if st.parameters_error:
             lines.append(f"⚠ model update refused: {st.parameters_error}")
         link = self.stream.status()
