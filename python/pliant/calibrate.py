@@ -746,7 +746,8 @@ class ClosedLoop:
         if not float(match) >= 0:
             raise ValueError(f"ClosedLoop: match must be a non-negative number of radians, got {match}")
         self.controller = controller
-        self.fit = tuple(fit)
+        # "E,nu" as calibrate() takes it (a string is not a sequence of names)
+        self.fit = tuple(f.strip() for f in fit.split(",")) if isinstance(fit, str) else tuple(fit)
         self.bounds = bounds
         self.keep = int(keep)
         self.match = float(match)

@@ -278,7 +278,8 @@ class SequenceResult:
 
 def build_scene(spec, material=None, mesh=None):
     """The scene a sequence's ``scene`` value names (``Sequence.scene``), solved at theta0, with
-    the object's material (a :class:`pliant.statics.Material`) and, for the bar scenes, its mesh
+    the object's material (a :class:`pliant.statics.Material`, or for a scene file one per region of
+    its mesh) and, for the bar scenes, its mesh
     (a TetMesh) replaced when given. A mesh for another scene is a ValueError."""
     from . import scenes
     from .mesh import load_mesh

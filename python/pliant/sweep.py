@@ -22,7 +22,9 @@ Study file (SI units; paths relative to the file)::
     #   cells_across: [2, 3, 4]  # a list: one of its values, each equally likely
 
 Parameters (keys of ``grid`` and ``random``): ``youngs_modulus`` (Pa), ``poisson_ratio``,
-``density`` (kg/m^3); ``cells_across`` (a generated bar with that many cells across) or
+``density`` (kg/m^3), for every region of an object of several materials, or one region's as
+``youngs_modulus_<region>`` (scene files with ``regions:``), the values not given being the
+scene's; ``cells_across`` (a generated bar with that many cells across) or
 ``mesh`` (a bar mesh file), bar scenes only; the job's own value (``s_curve`` or ``lift`` in m,
 or ``sequence`` files); ``method`` and any :class:`pliant.control.OptimizerOptions` field
 (``max_iterations``, ``error_tolerance``, ...).
@@ -153,13 +155,35 @@ def _joint_names(spec) -> list:
     return list(robots.yumi().joint_names)
 
 
+def _region_parameter(name: str):
+    """(material parameter, region) of a per-region key such as youngs_modulus_insert, else None."""
+    for kind in MATERIAL_PARAMETERS:
+        if name.startswith(kind + "_") and len(name) > len(kind) + 1:
+            return kind, name[len(kind) + 1:]
+    return None
+
+
+def _is_float(name: str) -> bool:
+    return name in FLOAT_PARAMETERS or _region_parameter(name) is not None
+
+
+def _region_names(spec) -> list:
+    """The material regions of a scene spec's object ([] for one material)."""
+    if isinstance(spec, dict) and "scene_file" in spec:
+        from .scene_file import read_scene_file
+
+        d = read_scene_file(spec["scene_file"])
+        return list(d.mesh.region_names) if d.materials is not None else []
+    return []
+
+
 def _is_bar(spec) -> bool:
     return spec == "yumi_bar" or (isinstance(spec, dict) and "scene_file" not in spec)
 
 
 def _check_value(path, node, name):
     """One parameter value (a scalar node), checked for its type; returned as plain data."""
-    if name in FLOAT_PARAMETERS:
+    if _is_float(name):
         return _number(path, node, name)
     v = _py(node)
     if name in INT_PARAMETERS:
@@ -199,7 +223,7 @@ def _draw(path, node, name):
     if len(items) != 1:
         _err(path, node, f"random: {name} needs one distribution: uniform or log_uniform")
     (kind, (knode, vnode)), = items.items()
-    if name not in FLOAT_PARAMETERS:
+    if not _is_float(name):
         _err(path, knode, f"random: {name} takes a list of values to choose from, not a {kind} distribution")
     if not isinstance(vnode, yaml.SequenceNode) or len(vnode.value) != 2:
         _err(path, vnode, f"random: {name}: {kind} needs [low, high]")
@@ -216,7 +240,7 @@ def _draw(path, node, name):
 def _parameter_items(path, node, what, reserved=()) -> dict:
     items = _mapping(path, node, what)
     for key, (knode, _) in items.items():
-        if key not in PARAMETERS and key not in reserved:
+        if key not in PARAMETERS and key not in reserved and _region_parameter(key) is None:
             _err(path, knode, f"unknown parameter {key!r} in {what} (parameters: {', '.join(PARAMETERS)})")
     return {k: v for k, v in items.items() if k not in reserved}
 
@@ -260,6 +284,17 @@ def load_study(path) -> Study:
     for f, spec in specs.items():
         if _joint_names(spec) != joint_names:
             _err(path, items["sequence"][1], f"the sequences' robots differ ({f} has other joints): one study, one robot")
+    for key, (knode, _) in items.items():
+        per_region = _region_parameter(key)
+        if per_region is None:
+            continue
+        for spec in specs.values():
+            regions = _region_names(spec)
+            if per_region[1] not in regions:
+                _err(path, knode, f"unknown parameter {key!r} in {sampling}: "
+                                  + (f"the object's material regions are {', '.join(regions)}" if regions else
+                                     "the object has one material (per-region parameters need a scene file with "
+                                     "regions:)"))
     mesh_keys = [k for k in MESH_PARAMETERS if k in items]
     if len(mesh_keys) == 2:
         _err(path, items["mesh"][0], "cells_across and mesh both give the bar's mesh: use one")
@@ -315,9 +350,22 @@ def _task_scene(task):
 
     p = task["parameters"]
     material = None
-    if any(k in p for k in MATERIAL_PARAMETERS):
-        d = Material()
-        material = Material(**{k: p.get(k, getattr(d, k)) for k in MATERIAL_PARAMETERS})
+    if any(k in MATERIAL_PARAMETERS or _region_parameter(k) for k in p):
+        # the values a task does not set are the scene's own, region by region
+        base, regions = [Material()], [None]
+        spec = task["scene"]
+        if isinstance(spec, dict) and "scene_file" in spec:
+            from .scene_file import read_scene_file
+
+            d = read_scene_file(spec["scene_file"])
+            if d.materials is not None:
+                base, regions = list(d.materials), list(d.mesh.region_names)
+            else:
+                base = [d.material]
+        materials = [Material(**{k: p.get(f"{k}_{r}", p.get(k, getattr(m, k))) if r else p.get(k, getattr(m, k))
+                                 for k in MATERIAL_PARAMETERS})
+                     for m, r in zip(base, regions)]
+        material = materials if len(materials) > 1 else materials[0]
     mesh = None
     if "cells_across" in p:
         from .mesh import make_bar
@@ -704,7 +752,7 @@ def _gather(client, study: Study, arrived) -> None:
 
 # --- the summary plot -------------------------------------------------------------------------------
 def _x_parameter(result: StudyResult):
-    numeric = [p for p in result.study.varied if p in FLOAT_PARAMETERS + INT_PARAMETERS]
+    numeric = [p for p in result.study.varied if _is_float(p) or p in INT_PARAMETERS]
     if "youngs_modulus" in numeric:
         return "youngs_modulus"
     return numeric[0] if numeric else None

@@ -173,3 +173,61 @@ def test_cli_fits_each_regions_modulus(tmp_path):
     p = subprocess.run([sys.executable, "-m", "pliant.cli", "calibrate", str(csv), "--scene", str(INSERT), "--fit", "E",
                         "--out", str(tmp_path / "x.yaml")], capture_output=True, text=True, timeout=300)
     assert p.returncode == 2 and "name the region" in p.stderr, (p.returncode, p.stderr)
+
+
+def test_a_study_sweeps_one_regions_modulus_and_keeps_the_scenes_other_values(tmp_path):
+    from pliant import sweep
+
+    study_file = tmp_path / "study.yaml"
+    study_file.write_text(f"scene: {INSERT}\njob: {{lift: 0.01}}\noptimizer: {{method: gauss_newton, max_iterations: 30}}\n"
+                          "grid:\n  youngs_modulus_insert: [100e3, 300e3]\n")
+    study = sweep.load_study(study_file)
+    assert study.varied == ["youngs_modulus_insert"]
+    task = study.tasks[1]
+    scene = sweep._task_scene(task)
+    # the insert's E is the task's; its density and the foam's values are the scene file's
+    assert [(m.youngs_modulus, m.density) for m in scene.materials] == [(50e3, 40.0), (300e3, 60.0)]
+    rows = [sweep.run_task(t) for t in study.tasks]
+    assert all(r["status"] == "converged" for r in rows), rows
+    # a region the object lacks, or a per-region key on an object of one material, is named
+    study_file.write_text(f"scene: {INSERT}\njob: {{lift: 0.01}}\ngrid:\n  youngs_modulus_core: [1e5]\n")
+    with pytest.raises(sweep.StudyError, match=r"study.yaml:4: unknown parameter 'youngs_modulus_core'.*foam, insert"):
+        sweep.load_study(study_file)
+    study_file.write_text("scene: bar\njob: {lift: 0.01}\ngrid:\n  density_insert: [50]\n")
+    with pytest.raises(sweep.StudyError, match="the object has one material"):
+        sweep.load_study(study_file)
+
+
+def test_the_closed_loop_corrects_each_regions_modulus_while_the_controller_runs():
+    import time
+
+    model = load_scene(INSERT)
+    real = model.core.twin()
+    truth = model.core.parameters
+    truth.materials = [Material(35e3, 0.3, 40), Material(100e3, 0.3, 60)]
+    assert real.set_parameters(truth).converged
+    markers = C.surface_markers(model.mesh, 20, seed=1)
+    node = model.nearest_node(model.positions.mean(axis=0) + [0.0, 0.0, 0.015])
+    target = model.positions[node] + [0.0, 0.0, 0.03]
+    ctl = pliant.control.Controller(model)
+    loop = C.ClosedLoop(ctl, fit="E_foam,E_insert")
+    with pytest.raises(ValueError, match="name the region"):
+        C.ClosedLoop(ctl, fit="E")
+    with ctl:
+        ctl.set_target(node, target)
+        end = time.monotonic() + 60
+        while not ctl.settled and time.monotonic() < end:
+            time.sleep(0.01)
+        state = ctl.state
+        assert real.solve(state.theta).converged
+        result = loop.observe(state.theta, markers, np.array([m.position(real.positions) for m in markers]))
+        assert result.values["youngs_modulus_foam"] == pytest.approx(35e3, rel=5e-3)
+        assert result.values["youngs_modulus_insert"] == pytest.approx(100e3, rel=2e-2)
+        end = time.monotonic() + 60
+        while ctl.state.parameters_version < 1 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert ctl.state.parameters_version == 1 and ctl.state.parameters_error == ""
+        one = model.core.parameters
+        one.materials = one.materials[:1]
+        with pytest.raises(ValueError, match="number of materials"):
+            ctl.set_parameters(one)
