@@ -216,6 +216,11 @@ void bind_fem(nb::module_& m) {
               "(0 disables).")
       .def_rw("chord_contraction", &StaticsOptions::chord_contraction,
               "Chord steps go on while each cuts the largest force by this factor or more.")
+      .def_rw("krylov_iterations", &StaticsOptions::krylov_iterations,
+              "Conjugate-gradient iterations a Newton step may take, preconditioned with the factorization of an\n"
+              "earlier state's exact Hessian, before the solve falls back to factorizing (0 disables).")
+      .def_rw("krylov_tolerance", &StaticsOptions::krylov_tolerance,
+              "Those steps solve the Newton system to this fraction of the force (inexact Newton).")
       .def_rw("linear_solver", &StaticsOptions::linear_solver,
               "'cholmod', 'cholmod_supernodal', 'cholmod_simplicial' or 'eigen'.");
 
@@ -224,6 +229,9 @@ void bind_fem(nb::module_& m) {
       .def_ro("iterations", &StaticsSummary::iterations)
       .def_ro("factorizations", &StaticsSummary::factorizations)
       .def_ro("chord_steps", &StaticsSummary::chord_steps, "iterations made with an earlier factorization")
+      .def_ro("krylov_steps", &StaticsSummary::krylov_steps,
+              "iterations solved by conjugate gradients preconditioned with an earlier factorization")
+      .def_ro("krylov_iterations", &StaticsSummary::krylov_iterations, "their conjugate-gradient iterations")
       .def_ro("residual", &StaticsSummary::residual, "Largest nodal force of free nodes (N).")
       .def_ro("tolerance", &StaticsSummary::tolerance, "Absolute force tolerance used (N).")
       .def_ro("energy", &StaticsSummary::energy, "Total energy (J).")

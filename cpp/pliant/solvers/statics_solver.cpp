@@ -38,6 +38,8 @@ bool StaticsOptions::is_valid(std::string* why) const {
   if (!(armijo > 0.0 && armijo < 0.5)) return fail("armijo must lie in (0, 0.5)");
   if (chord_steps < 0) return fail("chord_steps must be >= 0 (0 disables)");
   if (!(chord_contraction > 0.0 && chord_contraction < 1.0)) return fail("chord_contraction must lie in (0, 1)");
+  if (krylov_iterations < 0) return fail("krylov_iterations must be >= 0 (0 disables)");
+  if (!(krylov_tolerance > 0.0 && krylov_tolerance < 1.0)) return fail("krylov_tolerance must lie in (0, 1)");
   return true;
 }
 
@@ -221,9 +223,12 @@ StaticsSummary StaticsSolver::solve() {
                      factor_revision_ == problem_->hessian_revision();
   factor_current_ = false;
   s.tolerance = options_.relative_tolerance * problem_->reference_force();
-  // no factorization at the start, but one of the exact Hessian at an earlier state: chord steps
-  bool chord = !reuse && options_.chord_steps > 0 && chord_basis_ && chord_revision_ == problem_->hessian_revision() &&
-               analyzed_version_ == problem_->pattern_version();
+  // no factorization at the start, but one of the exact Hessian at an earlier state: preconditioned
+  // steps, else chord steps
+  const bool basis = !reuse && chord_basis_ && chord_revision_ == problem_->hessian_revision() &&
+                     analyzed_version_ == problem_->pattern_version();
+  bool krylov = basis && options_.krylov_iterations > 0;
+  bool chord = basis && !krylov && options_.chord_steps > 0;
 
   VecX x = x_;
   for (Index k = 0; k < fixed_nodes_.size(); ++k) x.segment<3>(3 * fixed_nodes_[k]) = fixed_positions_.row(k).transpose();
@@ -253,9 +258,10 @@ StaticsSummary StaticsSolver::solve() {
                   (it > 0 && s.residual > options_.chord_contraction * s.residual_history[static_cast<size_t>(it - 1)])))
       chord = false;
     const bool chord_step = chord && s.residual > s.tolerance;
-    if (chord_step) {
+    const bool krylov_step = krylov && s.residual > s.tolerance;
+    if (chord_step || krylov_step) {
       factor_exact_ = false;  // what is held is not the Hessian at x
-    } else if (!(it == 0 && reuse) && !(chord && s.residual <= s.tolerance)) {
+    } else if (!(it == 0 && reuse) && !((chord || krylov) && s.residual <= s.tolerance)) {
       bool exact = false;
       const bool project = options_.projection == PsdProjection::ALWAYS;
       if (!factorize_current(x, project, s, &exact)) {
@@ -266,10 +272,11 @@ StaticsSummary StaticsSolver::solve() {
       factor_exact_ = exact;
       factor_revision_ = problem_->hessian_revision();
     }
-    factor_current_ = !chord;
+    factor_current_ = !(chord || krylov);
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
-      if (chord) factor_exact_ = false;  // converged by chord steps: the held factorization is from elsewhere
+      // converged by chord or preconditioned steps: the held factorization is from elsewhere
+      if (chord || krylov) factor_exact_ = false;
       if (!factor_exact_) {
         // balanced forces, but is it a minimum? Only if the exact Hessian is positive definite
         ScopedTimer t(s.factorization_seconds);
@@ -304,7 +311,14 @@ StaticsSummary StaticsSolver::solve() {
       break;
     }
     VecX d;
-    {
+    if (krylov_step) {
+      if (!preconditioned_newton_step(x, g, d, s)) {  // Newton from this iterate on
+        krylov = false;
+        s.residual_history.pop_back();
+        --it;
+        continue;
+      }
+    } else {
       ScopedTimer t(s.linear_solve_seconds);
       d = -linear_->solve(g).col(0);
     }
@@ -331,8 +345,8 @@ StaticsSummary StaticsSolver::solve() {
       }
       if (accepted) break;
     }
-    if (!accepted && chord_step) {  // the earlier Hessian misleads here: Newton from this iterate
-      chord = false;
+    if (!accepted && (chord_step || krylov_step)) {  // the earlier Hessian misleads here: Newton from this iterate
+      chord = krylov = false;
       s.residual_history.pop_back();
       --it;
       continue;
@@ -346,6 +360,7 @@ StaticsSummary StaticsSolver::solve() {
       ++s.chord_steps;
       if (alpha < 1.0) chord = false;  // a cut step: the earlier Hessian no longer models it well
     }
+    if (krylov_step) ++s.krylov_steps;
     x = xt;
     E = Et;
     g = problem_->gradient(x);
@@ -362,6 +377,40 @@ StaticsSummary StaticsSolver::solve() {
   s.energy = E;
   s.time_seconds = total.seconds();
   return s;
+}
+
+bool StaticsSolver::preconditioned_newton_step(const VecX& x, const VecX& g, VecX& d, StaticsSummary& s) {
+  {
+    ScopedTimer t(s.assembly_seconds);
+    problem_->assemble_hessian(x, false);
+    apply_fixed_to_matrix();
+  }
+  ScopedTimer t(s.linear_solve_seconds);
+  const auto H = problem_->assembler().matrix().selfadjointView<Eigen::Upper>();
+  // the Newton direction to krylov_tolerance of |g|, and no further than a tenth of the force
+  // tolerance: beyond that the outer iteration's own error dominates
+  const double stop = std::max(options_.krylov_tolerance * g.norm(), 0.1 * s.tolerance);
+  const int limit = options_.krylov_iterations;
+  d = VecX::Zero(g.size());
+  VecX r = -g;
+  VecX z = linear_->solve(r).col(0);
+  VecX p = z, q(g.size());
+  double rz = r.dot(z);
+  for (int i = 0; i < limit; ++i) {
+    ++s.krylov_iterations;
+    q.noalias() = H * p;
+    const double curvature = p.dot(q);
+    if (!(curvature > 0.0)) return false;  // H(x) is not positive definite along p
+    const double a = rz / curvature;
+    d.noalias() += a * p;
+    r.noalias() -= a * q;
+    if (r.norm() <= stop) return d.allFinite();
+    z = linear_->solve(r).col(0);
+    const double rz_next = r.dot(z);
+    p = z + (rz_next / rz) * p;
+    rz = rz_next;
+  }
+  return false;
 }
 
 bool StaticsSolver::has_exact_factorization() const {

@@ -47,6 +47,21 @@ struct StaticsOptions {
   /// changes too much: off by default; ShapeScene::follow turns them on for its pieces.
   int chord_steps = 0;
   double chord_contraction = 0.15;
+  /// Preconditioned Newton steps: a solve that does not start where the held factorization was
+  /// made, but holds one of the exact Hessian at an earlier state (the last converged solve's),
+  /// solves each Newton system H(x) d = -g by conjugate gradients preconditioned with that
+  /// factorization: back-substitutions and products with the assembled H(x) instead of a
+  /// factorization per step, the Newton direction to krylov_tolerance relative (inexact
+  /// Newton). A step that meets negative curvature, needs more than krylov_iterations, or finds
+  /// no descent in the line search falls back to factorizing for the rest of the solve; a
+  /// converged solve then factorizes once at the solution (its stability, and the factorization
+  /// the sensitivity needs). 0 turns them off; they are tried before chord steps. Off by
+  /// default: they cut the factorizations of an optimizer's short trial moves (Fig. 5 on the
+  /// default bar, Gauss-Newton: 4.0 -> 1.6 per iteration, 17 % less CPU time) but cost on long
+  /// ones (Fig. 4, the frame: 20 % more), where each step needs many iterations; 30 is a
+  /// reasonable value to turn them on.
+  int krylov_iterations = 0;
+  double krylov_tolerance = 1e-3;
   /// @returns false and fills *why when an option is out of range.
   bool is_valid(std::string* why) const;
 };
@@ -71,6 +86,8 @@ struct StaticsSummary {
   int iterations = 0;               ///< Newton steps taken
   int factorizations = 0;           ///< numeric factorizations (incl. retries)
   int chord_steps = 0;              ///< of the iterations, those made with an earlier factorization
+  int krylov_steps = 0;             ///< of the iterations, those solved by preconditioned conjugate gradients
+  int krylov_iterations = 0;        ///< conjugate-gradient iterations of those steps (one back-substitution each)
   double residual = 0.0;            ///< largest nodal force at the returned state (N), free nodes only
   double tolerance = 0.0;           ///< the absolute force tolerance used (N)
   double energy = 0.0;              ///< total energy at the returned state (J)
@@ -133,7 +150,8 @@ class StaticsSolver {
   /// Solve H y = rhs (rhs 3n x k) with the factorization at positions(); rows of fixed nodes are
   /// zero in the result. @pre has_exact_factorization() or factorize_exact_hessian() succeeded.
   MatX solve_with_hessian(ConstRef<MatX> rhs) const;
-  /// The Hessian of the last factorization (upper triangle, fixed-node rows and columns replaced by identity).
+  /// The last assembled Hessian (upper triangle, fixed-node rows and columns replaced by identity):
+  /// that of the last factorization, except after preconditioned steps of a solve that did not converge.
   const SparseMatrix& hessian() const { return problem_->assembler().matrix(); }
 
  private:
@@ -142,6 +160,9 @@ class StaticsSolver {
   void apply_fixed_to_matrix();
   bool factorize_current(const VecX& x, bool project, StaticsSummary& s, bool* exact);
   bool factorize_assembled();  // the assembled matrix, counted
+  /// d ~ -H(x)^-1 g by conjugate gradients preconditioned with the held factorization, H(x)
+  /// assembled here. False (d unusable) on negative curvature or no convergence within the limit.
+  bool preconditioned_newton_step(const VecX& x, const VecX& g, VecX& d, StaticsSummary& s);
   double max_nodal_force(const VecX& g) const;
 
   std::shared_ptr<StaticsProblem> problem_;

@@ -118,6 +118,43 @@ TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
   EXPECT_FALSE(bad.is_valid(nullptr));
 }
 
+TEST(StaticsSolver, PreconditionedStepsReachNewtonsEquilibriumWithOneFactorization) {
+  // 3 cm lifts one end far enough that the earlier Hessian alone (chord steps) stops contracting
+  for (const double lift : {0.0005, 0.005, 0.03}) {
+    SCOPED_TRACE(lift);
+    BarScene krylov_scene, newton_scene;
+    StaticsOptions krylov;
+    krylov.krylov_iterations = 30;
+    StaticsSolver with_krylov(krylov_scene.problem, krylov), newton(newton_scene.problem);
+    ASSERT_TRUE(with_krylov.solve().converged());
+    ASSERT_TRUE(newton.solve().converged());
+    const StaticsSummary k = solve_after_lifting(krylov_scene, with_krylov, lift);
+    const StaticsSummary n = solve_after_lifting(newton_scene, newton, lift);
+    ASSERT_TRUE(k.converged()) << k.brief_report();
+    ASSERT_TRUE(n.converged()) << n.brief_report();
+    EXPECT_EQ(n.krylov_steps, 0);
+    EXPECT_GE(k.krylov_steps, 1);
+    EXPECT_GE(k.krylov_iterations, k.krylov_steps);
+    // the same equilibrium within the tolerance, and the exact factorization held at it
+    EXPECT_LT((with_krylov.positions() - newton.positions()).cwiseAbs().maxCoeff(), 1e-7);
+    EXPECT_TRUE(with_krylov.has_exact_factorization());
+    const MatX rhs = MatX::Random(krylov_scene.problem->num_dofs(), 1);
+    const MatX H = testing::dense_symmetric(
+        krylov_scene.problem->assemble_hessian(with_krylov.positions(), false).matrix());
+    EXPECT_LT((H * with_krylov.solve_with_hessian(rhs) - rhs).norm() / rhs.norm(), 1e-9);
+    if (k.krylov_steps == k.iterations) {
+      EXPECT_EQ(k.factorizations, 1);  // only at the solution, for its stability
+      EXPECT_LT(k.factorizations, n.factorizations);
+    }
+  }
+  StaticsOptions bad;
+  bad.krylov_iterations = -1;
+  EXPECT_FALSE(bad.is_valid(nullptr));
+  bad.krylov_iterations = 10;
+  bad.krylov_tolerance = 0.0;
+  EXPECT_FALSE(bad.is_valid(nullptr));
+}
+
 TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
   BarScene scene({10, 2, 2});
   StaticsSolver solver(scene.problem);
