@@ -47,6 +47,7 @@ import numpy as np
 from .control import SceneParameters
 from .mesh import nearest_surface_point
 from .scene_file import scene_document
+from .statics import MATERIAL_PARAMETERS, region_parameter
 
 __all__ = ["MarkerBinding", "PoseObservations", "Observations", "ObservationFileError", "CalibrationResult",
            "CalibrationWarning", "calibrate", "read_observations", "write_observations", "synthetic_observations",
@@ -65,7 +66,6 @@ DEFAULT_BOUNDS = {
 #: Short names accepted for the parameters (``--fit E,nu,rho``; ``E_insert`` for the region
 #: ``insert`` of an object of several materials).
 ALIASES = {"E": "youngs_modulus", "nu": "poisson_ratio", "rho": "density", "K": "grip_stiffness"}
-MATERIAL_KINDS = ("youngs_modulus", "poisson_ratio", "density")
 
 
 def _full_name(raw: str) -> str:
@@ -450,7 +450,7 @@ def parameter_selection(core, fit) -> list[tuple[int, str]]:
             materials = ([f"{s}_{r}" for r in regions for s in ("E", "nu", "rho")] if regions else ["E", "nu", "rho"])
             choices = materials + ["grip_stiffness"] + [f"grip_offset_{g}" for g in grips]
             why = (f"the object has {len(regions)} material regions ({', '.join(regions)}): name the region, "
-                   if regions and key in MATERIAL_KINDS else "")
+                   if regions and key in MATERIAL_PARAMETERS else "")
             raise ValueError(f"unknown parameter {raw.strip()!r} to fit; {why}choose from {', '.join(choices)} "
                              f"(or one component, e.g. grip_offset_{grips[0]}_x)")
         for name in picked:
@@ -465,7 +465,8 @@ def parameter_selection(core, fit) -> list[tuple[int, str]]:
 def _kind(name: str) -> str:
     if name.startswith("grip_offset_"):
         return "grip_offset"
-    return next((k for k in MATERIAL_KINDS if name == k or name.startswith(k + "_")), name)
+    per_region = region_parameter(name)
+    return per_region[0] if per_region else name
 
 
 @dataclass

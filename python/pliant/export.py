@@ -58,26 +58,18 @@ def _statics_arrays(mesh, material, gravity, x, anchor_nodes, anchor_targets, an
                     status: str, residual: float) -> dict:
     """The documented statics keys of an .npz export; ``material`` is one Material or a list of
     one per region of the mesh."""
-    if isinstance(material, (list, tuple)) and len(material) > 1:
-        per_region = dict(
-            youngs_modulus=np.array([m.youngs_modulus for m in material]),
-            poisson_ratio=np.array([m.poisson_ratio for m in material]),
-            density=np.array([m.density for m in material]),
-            element_regions=np.asarray(mesh.element_regions, dtype=np.int64),
-            region_names=np.array(list(mesh.region_names)),
-        )
-        material = material[0]
-    else:
-        material = material[0] if isinstance(material, (list, tuple)) else material
-        per_region = {}
-    return per_region | dict(
+    materials = list(material) if isinstance(material, (list, tuple)) else [material]
+    several = len(materials) > 1
+    # a scalar per parameter for one material, one value per region for several
+    values = {k: np.array([getattr(m, k) for m in materials]) if several else np.float64(getattr(materials[0], k))
+              for k in ("youngs_modulus", "poisson_ratio", "density")}
+    regions = dict(element_regions=np.asarray(mesh.element_regions, dtype=np.int64),
+                   region_names=np.array(list(mesh.region_names))) if several else {}
+    return values | regions | dict(
         format_version=np.int64(NPZ_FORMAT_VERSION),
         rest_positions=mesh.rest_positions,
         positions=np.asarray(x),
         tets=mesh.tets,
-        youngs_modulus=per_region.get("youngs_modulus", np.float64(material.youngs_modulus)),
-        poisson_ratio=per_region.get("poisson_ratio", np.float64(material.poisson_ratio)),
-        density=per_region.get("density", np.float64(material.density)),
         gravity=np.asarray(gravity, dtype=np.float64),
         anchor_nodes=np.asarray(anchor_nodes, dtype=np.int64),
         anchor_targets=np.asarray(anchor_targets, dtype=np.float64).reshape(-1, 3),

@@ -48,7 +48,7 @@ import numpy as np
 
 from . import yaml_input
 from .mesh import TetMesh, load_mesh, place_mesh
-from .statics import STANDARD_GRAVITY, Material
+from .statics import MATERIAL_PARAMETERS, STANDARD_GRAVITY, Material
 
 
 class SceneFileError(ValueError):
@@ -62,7 +62,7 @@ TOP_KEYS = {"name", "robot", "theta0", "object", "grips", "stiffness", "gravity"
 ROBOT_KEYS = {"urdf", "collision_spheres"}
 OBJECT_KEYS = {"mesh", "placement", "material", "regions"}
 PLACEMENT_KEYS = {"position", "rotation_deg"}
-MATERIAL_KEYS = {"youngs_modulus", "poisson_ratio", "density"}
+MATERIAL_KEYS = set(MATERIAL_PARAMETERS)
 GRIP_KEYS = {"link", "box", "sphere", "nodes", "offset"}
 
 

@@ -37,6 +37,8 @@ __all__ = [
     "StaticsStatus",
     "PsdProjection",
     "STANDARD_GRAVITY",
+    "MATERIAL_PARAMETERS",
+    "region_parameter",
     "default_anchor_stiffness",
 ]
 
@@ -63,6 +65,19 @@ def default_anchor_stiffness(mesh: TetMesh, material: Material, gravity=STANDARD
     """
     return max(10.0 * material.youngs_modulus * mesh.mean_edge_length,
                weight_floor_stiffness(mesh, material, gravity, anchored_nodes))
+
+
+#: A material's parameters, by the names scene files, studies and parameter sensitivities use.
+MATERIAL_PARAMETERS = ("youngs_modulus", "poisson_ratio", "density")
+
+
+def region_parameter(name: str) -> tuple[str, str] | None:
+    """(material parameter, region) of one region's parameter name, e.g. youngs_modulus_insert ->
+    ("youngs_modulus", "insert"); None for any other name."""
+    for kind in MATERIAL_PARAMETERS:
+        if name.startswith(kind + "_") and len(name) > len(kind) + 1:
+            return kind, name[len(kind) + 1:]
+    return None
 
 
 def object_weight(mesh: TetMesh, material, gravity=STANDARD_GRAVITY) -> float:

@@ -58,6 +58,7 @@ import numpy as np
 import yaml
 
 from . import yaml_input
+from .statics import MATERIAL_PARAMETERS, region_parameter
 
 __all__ = ["Study", "StudyError", "StudyInterrupted", "StudyResult", "load_study", "run_study", "run_task",
            "plot_summary", "local_client", "write_table", "WORKER_ENVIRONMENT", "RESULT_COLUMNS"]
@@ -72,7 +73,6 @@ _py = yaml_input.value
 
 TOP_KEYS = {"name", "scene", "job", "optimizer", "grid", "random"}
 JOB_KEYS = {"s_curve", "lift", "sequence"}
-MATERIAL_PARAMETERS = ("youngs_modulus", "poisson_ratio", "density")
 MESH_PARAMETERS = ("cells_across", "mesh")
 #: OptimizerOptions fields a study may set, by type (the method is a name)
 FLOAT_OPTIONS = ("gradient_tolerance", "relative_tolerance", "error_tolerance", "time_limit", "max_step",
@@ -155,16 +155,8 @@ def _joint_names(spec) -> list:
     return list(robots.yumi().joint_names)
 
 
-def _region_parameter(name: str):
-    """(material parameter, region) of a per-region key such as youngs_modulus_insert, else None."""
-    for kind in MATERIAL_PARAMETERS:
-        if name.startswith(kind + "_") and len(name) > len(kind) + 1:
-            return kind, name[len(kind) + 1:]
-    return None
-
-
 def _is_float(name: str) -> bool:
-    return name in FLOAT_PARAMETERS or _region_parameter(name) is not None
+    return name in FLOAT_PARAMETERS or region_parameter(name) is not None
 
 
 def _region_names(spec) -> list:
@@ -240,7 +232,7 @@ def _draw(path, node, name):
 def _parameter_items(path, node, what, reserved=()) -> dict:
     items = _mapping(path, node, what)
     for key, (knode, _) in items.items():
-        if key not in PARAMETERS and key not in reserved and _region_parameter(key) is None:
+        if key not in PARAMETERS and key not in reserved and region_parameter(key) is None:
             _err(path, knode, f"unknown parameter {key!r} in {what} (parameters: {', '.join(PARAMETERS)})")
     return {k: v for k, v in items.items() if k not in reserved}
 
@@ -285,7 +277,7 @@ def load_study(path) -> Study:
         if _joint_names(spec) != joint_names:
             _err(path, items["sequence"][1], f"the sequences' robots differ ({f} has other joints): one study, one robot")
     for key, (knode, _) in items.items():
-        per_region = _region_parameter(key)
+        per_region = region_parameter(key)
         if per_region is None:
             continue
         for spec in specs.values():
@@ -350,7 +342,7 @@ def _task_scene(task):
 
     p = task["parameters"]
     material = None
-    if any(k in MATERIAL_PARAMETERS or _region_parameter(k) for k in p):
+    if any(k in MATERIAL_PARAMETERS or region_parameter(k) for k in p):
         # the values a task does not set are the scene's own, region by region
         base, regions = [Material()], [None]
         spec = task["scene"]

@@ -217,11 +217,7 @@ void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, Cons
 }
 
 void InteractiveController::set_parameters(const SceneParameters& parameters) {
-  parameters.validate();
-  PLIANT_CHECK_SIZE(static_cast<Index>(parameters.grip_offsets.size()), static_cast<Index>(scene_->grips().grips().size()),
-                    "InteractiveController.set_parameters: number of grip offsets (one per grip)");
-  PLIANT_CHECK_SIZE(static_cast<Index>(parameters.materials.size()), scene_->mesh().num_regions(),
-                    "InteractiveController.set_parameters: number of materials (one per region of the mesh)");
+  scene_->check_parameters(parameters, "InteractiveController.set_parameters");
   std::lock_guard<std::mutex> lock(staged_mutex_);
   staged_parameters_ = parameters;
   ++staged_parameters_version_;

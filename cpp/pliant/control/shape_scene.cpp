@@ -396,12 +396,16 @@ void ShapeScene::apply_parameters(const SceneParameters& p) {
   if (gravity_energy_) gravity_energy_->set_densities(densities(materials_));
 }
 
+void ShapeScene::check_parameters(const SceneParameters& p, const char* who) const {
+  p.validate();
+  PLIANT_CHECK_SIZE(static_cast<Index>(p.grip_offsets.size()), static_cast<Index>(grips_.grips().size()),
+                    std::string(who) + ": number of grip offsets (one per grip)");
+  PLIANT_CHECK_SIZE(static_cast<Index>(p.materials.size()), mesh_->num_regions(),
+                    std::string(who) + ": number of materials (one per region of the mesh)");
+}
+
 StaticsSummary ShapeScene::set_parameters(const SceneParameters& next) {
-  next.validate();
-  PLIANT_CHECK_SIZE(static_cast<Index>(next.grip_offsets.size()), static_cast<Index>(grips_.grips().size()),
-                    "ShapeScene.set_parameters: number of grip offsets (one per grip)");
-  PLIANT_CHECK_SIZE(static_cast<Index>(next.materials.size()), mesh_->num_regions(),
-                    "ShapeScene.set_parameters: number of materials (one per region of the mesh)");
+  check_parameters(next, "ShapeScene.set_parameters");
   if (!solved_) {
     apply_parameters(next);
     return solve_reference();
@@ -470,9 +474,8 @@ double ShapeScene::parameter_scale(Index k) const {
   const VecX p = parameters().to_vector();
   const Index regions = mesh_->num_regions();
   // per region E, nu, rho; then K; then the offsets
-  const bool material = k < 3 * regions;
-  if ((material && k % 3 == 0) || k == 3 * regions || (material && k % 3 == 2 && p[k] > 0.0)) return p[k];
-  return 1.0;
+  if (k < 3 * regions) return k % 3 == 0 || (k % 3 == 2 && p[k] > 0.0) ? p[k] : 1.0;
+  return k == 3 * regions ? p[k] : 1.0;
 }
 
 MatX ShapeScene::finite_difference_parameter_sensitivity(double h) {

@@ -124,6 +124,9 @@ class ShapeScene {
   /// previous parameters and state are restored and the summary says why. An unsolved scene is
   /// solved at theta0. @throws std::invalid_argument for invalid parameters or a wrong number of offsets.
   StaticsSummary set_parameters(const SceneParameters& parameters);
+  /// @throws std::invalid_argument, naming `who`, for invalid parameters or ones that do not fit
+  /// this scene (an offset per grip, a material per region). Reads nothing a solve changes.
+  void check_parameters(const SceneParameters& parameters, const char* who) const;
   /// Names of the columns of parameter_sensitivity (see scene_parameter_names).
   std::vector<std::string> parameter_names() const;
   /// dF/dp (3n x (3 #regions + 1 + 3 #grips)) at the current state, F = -dE/dx, p in

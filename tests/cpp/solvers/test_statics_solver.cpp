@@ -6,6 +6,8 @@
 #include <pliant/mesh/generators.hpp>
 #include <pliant/solvers/statics_solver.hpp>
 
+#include <utility>
+
 namespace pliant {
 namespace {
 
@@ -80,27 +82,34 @@ StaticsSummary solve_after_lifting(BarScene& scene, StaticsSolver& solver, doubl
   return solver.solve(as_positions(solver.positions()));
 }
 
+// Two default bars solved, then both lifted by `lift`: one solved with `options`, one by plain
+// Newton. Both must converge to the same equilibrium, within the tolerance, and the first must
+// then hold the exact factorization there. Returns (with options, Newton).
+std::pair<StaticsSummary, StaticsSummary> lifted_against_newton(const StaticsOptions& options, double lift) {
+  BarScene scene, newton_scene;
+  StaticsSolver solver(scene.problem, options), newton(newton_scene.problem);
+  EXPECT_TRUE(solver.solve().converged());
+  EXPECT_TRUE(newton.solve().converged());
+  const StaticsSummary s = solve_after_lifting(scene, solver, lift);
+  const StaticsSummary n = solve_after_lifting(newton_scene, newton, lift);
+  EXPECT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_TRUE(n.converged()) << n.brief_report();
+  EXPECT_LT((solver.positions() - newton.positions()).cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_TRUE(solver.has_exact_factorization());
+  const MatX rhs = MatX::Random(scene.problem->num_dofs(), 1);
+  const MatX H = testing::dense_symmetric(scene.problem->assemble_hessian(solver.positions(), false).matrix());
+  EXPECT_LT((H * solver.solve_with_hessian(rhs) - rhs).norm() / rhs.norm(), 1e-9);
+  return {s, n};
+}
+
 TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
+  StaticsOptions chord;
+  chord.chord_steps = 10;
   for (const double lift : {0.0005, 0.03}) {
-    BarScene chorded_scene, newton_scene;
-    StaticsOptions chord;
-    chord.chord_steps = 10;
-    StaticsSolver with_chord(chorded_scene.problem, chord), newton(newton_scene.problem);
-    ASSERT_TRUE(with_chord.solve().converged());
-    ASSERT_TRUE(newton.solve().converged());
-    const StaticsSummary c = solve_after_lifting(chorded_scene, with_chord, lift);
-    const StaticsSummary n = solve_after_lifting(newton_scene, newton, lift);
-    ASSERT_TRUE(c.converged()) << c.brief_report();
-    ASSERT_TRUE(n.converged()) << n.brief_report();
+    SCOPED_TRACE(lift);
+    const auto [c, n] = lifted_against_newton(chord, lift);
     EXPECT_EQ(n.chord_steps, 0);
     EXPECT_GE(c.chord_steps, 1);
-    // the same equilibrium, within the tolerance, and the exact factorization held at it
-    EXPECT_LT((with_chord.positions() - newton.positions()).cwiseAbs().maxCoeff(), 1e-7);
-    EXPECT_TRUE(with_chord.has_exact_factorization());
-    const MatX rhs = MatX::Random(chorded_scene.problem->num_dofs(), 1);
-    const MatX H = testing::dense_symmetric(
-        chorded_scene.problem->assemble_hessian(with_chord.positions(), false).matrix());
-    EXPECT_LT((H * with_chord.solve_with_hessian(rhs) - rhs).norm() / rhs.norm(), 1e-9);
     if (lift < 0.001) {
       // a short move: chord steps all the way, one factorization (at the solution, for stability)
       EXPECT_EQ(c.factorizations, 1);
@@ -119,29 +128,15 @@ TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
 }
 
 TEST(StaticsSolver, PreconditionedStepsReachNewtonsEquilibriumWithOneFactorization) {
+  StaticsOptions krylov;
+  krylov.krylov_iterations = 30;
   // 3 cm lifts one end far enough that the earlier Hessian alone (chord steps) stops contracting
   for (const double lift : {0.0005, 0.005, 0.03}) {
     SCOPED_TRACE(lift);
-    BarScene krylov_scene, newton_scene;
-    StaticsOptions krylov;
-    krylov.krylov_iterations = 30;
-    StaticsSolver with_krylov(krylov_scene.problem, krylov), newton(newton_scene.problem);
-    ASSERT_TRUE(with_krylov.solve().converged());
-    ASSERT_TRUE(newton.solve().converged());
-    const StaticsSummary k = solve_after_lifting(krylov_scene, with_krylov, lift);
-    const StaticsSummary n = solve_after_lifting(newton_scene, newton, lift);
-    ASSERT_TRUE(k.converged()) << k.brief_report();
-    ASSERT_TRUE(n.converged()) << n.brief_report();
+    const auto [k, n] = lifted_against_newton(krylov, lift);
     EXPECT_EQ(n.krylov_steps, 0);
     EXPECT_GE(k.krylov_steps, 1);
     EXPECT_GE(k.krylov_iterations, k.krylov_steps);
-    // the same equilibrium within the tolerance, and the exact factorization held at it
-    EXPECT_LT((with_krylov.positions() - newton.positions()).cwiseAbs().maxCoeff(), 1e-7);
-    EXPECT_TRUE(with_krylov.has_exact_factorization());
-    const MatX rhs = MatX::Random(krylov_scene.problem->num_dofs(), 1);
-    const MatX H = testing::dense_symmetric(
-        krylov_scene.problem->assemble_hessian(with_krylov.positions(), false).matrix());
-    EXPECT_LT((H * with_krylov.solve_with_hessian(rhs) - rhs).norm() / rhs.norm(), 1e-9);
     if (k.krylov_steps == k.iterations) {
       EXPECT_EQ(k.factorizations, 1);  // only at the solution, for its stability
       EXPECT_LT(k.factorizations, n.factorizations);
