@@ -370,7 +370,7 @@ def cmd_gui(args) -> int:
     try:
         from .gui import GuiApp
 
-        app = GuiApp(scene, host=args.host, port=args.port, method=args.method)
+        app = GuiApp(scene, host=args.host, port=args.port, method=args.method, lighting=args.lighting)
     except RuntimeError as err:
         print(f"pliant: error: {err}", file=sys.stderr)
         return EXIT_FAILED
@@ -622,6 +622,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--port", type=int, default=8080, help="port (default: %(default)s; the next free one "
                                                           "if taken; 0 picks any)")
     g.add_argument("--method", default="gauss_newton", help="optimizer: gauss_newton (default), lbfgs or bfgs")
+    g.add_argument("--lighting", choices=("plain", "shadows", "environment"), default="plain",
+                   help="plain (default): quick in any browser; shadows: on the ground; environment: viser's "
+                        "image-based lighting with shadows (both slow where the browser has no GPU)")
     g.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: run until Ctrl-C)")
     g.set_defaults(func=cmd_gui)
 

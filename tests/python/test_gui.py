@@ -357,6 +357,35 @@ def test_frame_scene_has_no_centerline_mode():
         s.close()
 
 
+def test_lighting_choice(monkeypatch):
+    import viser
+
+    sent = []  # what the app asked viser for
+    for method in ("configure_environment_map", "configure_default_lights", "add_light_hemisphere"):
+        real = getattr(viser.SceneApi, method)
+        monkeypatch.setattr(viser.SceneApi, method, lambda self, *a, _m=method, _r=real, **k:
+                            (sent.append((_m, a, k)), _r(self, *a, **k))[1])
+    scene = scenes.yumi_bar()
+    expected = {
+        # viser's environment map (its default) off, a hemisphere light, shadows as chosen
+        "plain": [("configure_environment_map", (None,), {}), ("add_light_hemisphere", ("/lights/hemisphere",)),
+                  ("configure_default_lights", (), {"enabled": True, "cast_shadow": False})],
+        "shadows": [("configure_environment_map", (None,), {}), ("add_light_hemisphere", ("/lights/hemisphere",)),
+                    ("configure_default_lights", (), {"enabled": True, "cast_shadow": True})],
+        "environment": [],  # viser's own image-based lighting with shadows, untouched
+    }
+    for lighting, calls in expected.items():
+        sent.clear()
+        app = GuiApp(scene, port=0, lighting=lighting)
+        try:
+            assert app.lighting == lighting
+            assert [c[:2] if c[0] == "add_light_hemisphere" else c for c in sent] == calls, lighting
+        finally:
+            app.close()
+    with pytest.raises(ValueError, match="lighting must be one of plain, shadows, environment, got 'sun'"):
+        GuiApp(scene, port=0, lighting="sun")
+
+
 def test_stream_link_follows_the_source_on_the_simulator():
     theta = np.array(scenes.yumi_bar().theta0)
     link = StreamLink(lambda: theta)
@@ -378,7 +407,8 @@ PLIANT = [sys.executable, "-m", "pliant.cli"]
 
 
 def test_cli_gui_runs_for_a_duration():
-    r = subprocess.run(PLIANT + ["gui", "--port", "0", "--duration", "1.5"], capture_output=True, text=True,
+    r = subprocess.run(PLIANT + ["gui", "--port", "0", "--duration", "1.5", "--lighting", "environment"],
+                       capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert "open http://127.0.0.1:" in r.stdout and "stopped" in r.stdout
@@ -414,6 +444,7 @@ def test_cli_gui_stops_on_ctrl_c():
     (["--duration", "-1"], "--duration must be a positive finite number"),
     (["--scene", "torus"], "--scene must be bar, frame or a scene file (.yaml), got 'torus'"),
     (["--scene", "missing.yaml"], "missing.yaml: no such scene file"),
+    (["--lighting", "sun"], "argument --lighting: invalid choice: 'sun'"),
 ])
 def test_cli_gui_bad_arguments(args, message):
     r = subprocess.run(PLIANT + ["gui"] + args, capture_output=True, text=True, timeout=60)
@@ -528,7 +559,7 @@ def orange_near(img, px, radius=6):
     return bool(np.any((r - b > 0.2) & (r > g) & (g - b > 0.1)))
 
 
-def drag(page, start, end, steps=12):
+def drag(page, start, end, steps=6):
     page.mouse.move(*start)
     page.mouse.down()
     for k in range(1, steps + 1):

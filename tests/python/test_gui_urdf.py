@@ -58,38 +58,48 @@ def test_community_yumi_is_drawn_from_its_meshes():
     assert CHROMIUM is not None, "Debian's chromium is needed for the GUI tests (.ci/setup.sh installs it)"
     scene = oru_scene()
     shots = {}
-    for label, make in (("community", lambda: scene), ("pliant", scenes.yumi_bar)):
-        app = GuiApp(make(), port=0).start()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
         try:
-            if label == "community":
-                # every link with geometry is drawn from a mesh file: the coarse collision mesh, as
-                # the fine visual meshes are not in the description
-                assert len(app.drawn_meshes) == 21
-                assert all("/meshes/" in p and "coarse" in p for p in app.drawn_meshes)
-            with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=CHROMIUM, args=[
-                    "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
-                page = browser.new_page(viewport={"width": 1200, "height": 800})
-                errors = []
-                page.on("pageerror", lambda e: errors.append(str(e)))
-                page.goto(app.url)
-                page.wait_for_function(  # the scene's canvas, not one of the page's 0 x 0 ones
-                    "() => [...document.querySelectorAll('canvas')].some(c => c.width > 0 && c.height > 0)",
-                    timeout=60000)
-                assert wait_for(lambda: len(app.server.get_clients()) == 1)
+            for label, make in (("community", lambda: scene), ("pliant", scenes.yumi_bar)):
+                app = GuiApp(make(), port=0).start()
+                try:
+                    if label == "community":
+                        # every link with geometry is drawn from a mesh file: the coarse collision
+                        # mesh, as the fine visual meshes are not in the description
+                        assert len(app.drawn_meshes) == 21
+                        assert all("/meshes/" in p and "coarse" in p for p in app.drawn_meshes)
+                    page = browser.new_page(viewport={"width": 1200, "height": 800})
+                    errors = []
+                    page.on("pageerror", lambda e: errors.append(str(e)))
+                    page.goto(app.url)
+                    page.wait_for_function(  # the scene's canvas, not one of the page's 0 x 0 ones
+                        "() => [...document.querySelectorAll('canvas')].some(c => c.width > 0 && c.height > 0)",
+                        timeout=60000)
+                    assert wait_for(lambda: len(app.server.get_clients()) == 1)
 
-                def shot():  # swiftshader draws the meshes in software: slow on a loaded machine
-                    return matplotlib.image.imread(io.BytesIO(page.screenshot(timeout=120000)), format="png")[..., :3]
+                    def shot():  # swiftshader draws the meshes in software: slow on a loaded machine
+                        return left_of_panel(matplotlib.image.imread(
+                            io.BytesIO(page.screenshot(timeout=120000)), format="png")[..., :3])
 
-                time.sleep(3.0)  # the meshes arrive and the first frames are drawn
-                if label == "community":  # 21 meshes: on a loaded machine they take longer to arrive
-                    wait_for(lambda: grey_pixels(left_of_panel(shot())) > 5000, 90.0)
-                img = shot()
-                browser.close()
-            assert not errors, errors
-            shots[label] = left_of_panel(img)
+                    # the meshes arrive and are drawn (21 of them take a while on a loaded machine):
+                    # the picture is taken once two frames in a row show the same robot
+                    last = []
+
+                    def settled():
+                        last.append(shot())
+                        return (len(last) > 1 and grey_pixels(last[-1]) > 5000
+                                and abs(grey_pixels(last[-1]) - grey_pixels(last[-2])) <= 0.01 * grey_pixels(last[-1]))
+
+                    wait_for(settled, 90.0)
+                    shots[label] = last[-1]
+                    page.close()
+                    assert not errors, errors
+                finally:
+                    app.close()
         finally:
-            app.close()
+            browser.close()
     community, own = grey_pixels(shots["community"]), grey_pixels(shots["pliant"])
     assert community > 5000, f"the community YuMi is not visible ({community} grey pixels)"
     # the real robot's body and arms are not pliant's boxes and cylinders: the pictures differ

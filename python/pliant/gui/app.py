@@ -32,6 +32,13 @@ MODE_LABELS = {"nodes": "Node targets", "centerline": "Centre-line"}
 #: the interactive controller's optimizers (Ipopt runs whole solves, not steps: not offered here)
 METHOD_LABELS = {"gauss_newton": "Levenberg-Marquardt", "lbfgs": "L-BFGS", "bfgs": "BFGS"}
 STREAM_LABELS = {"sim": "Simulated controller", "robot": "Real YuMi"}
+#: how the page is lit: "plain" (the default) a hemisphere light over viser's default lights;
+#: "shadows" the same, and the robot and object cast shadows on the ground; "environment" viser's
+#: own look, image-based lighting (an HDR environment map) with shadows. Where the browser renders
+#: in software (no GPU: the page warns "Software WebGL rendering detected") a 1200 x 900 frame
+#: took 32 ms plain, 420 ms with shadows and 750 ms with the environment map, which also took
+#: about 25 s to prepare before the first frame; on a GPU all three are quick
+LIGHTING = ("plain", "shadows", "environment")
 #: the stability threshold offered when the barrier is first turned on (1/s^2): about 40 % of the
 #: default bar's margin at rest, well above buckling
 DEFAULT_STABILITY_THRESHOLD = 3000.0
@@ -55,11 +62,16 @@ class GuiApp:
 
     >>> app = GuiApp(pliant.scenes.yumi_bar(), port=8080)   # open http://127.0.0.1:8080
     >>> app.serve()                                          # until Ctrl-C
+
+    ``lighting``: "plain" (default), "shadows" or "environment" (see :data:`LIGHTING`).
     """
 
     def __init__(self, scene, host: str = "127.0.0.1", port: int = 8080, method: str = "gauss_newton",
-                 rate: float = 20.0, verbose: bool = False) -> None:
+                 rate: float = 20.0, verbose: bool = False, lighting: str = "plain") -> None:
         viser = _require_viser()
+        if lighting not in LIGHTING:
+            raise ValueError(f"lighting must be one of {', '.join(LIGHTING)}, got {lighting!r}")
+        self.lighting = lighting
         self.scene = scene
         self.session = ShapingSession(scene, method=method)
         self.grips = GripEditor(scene)  #: the grip regions picked in the Grips tab
@@ -199,6 +211,11 @@ class GuiApp:
     def _build_scene(self) -> None:
         sc = self.server.scene
         sc.set_up_direction("+z")
+        if self.lighting != "environment":  # viser's default is its environment map
+            sc.configure_environment_map(None)
+            sc.add_light_hemisphere("/lights/hemisphere", sky_color=(255, 255, 255), ground_color=(150, 150, 150),
+                                    intensity=2.0)
+            sc.configure_default_lights(enabled=True, cast_shadow=self.lighting == "shadows")
         sc.add_grid("/ground", width=1.5, height=1.5, cell_size=0.1, position=(0.3, 0.0, 0.0))
         x = self.session.state().x
         centre = x.mean(axis=0)
