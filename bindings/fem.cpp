@@ -4,6 +4,7 @@
 #include <pliant/energies/gravity_energy.hpp>
 #include <pliant/energies/neo_hookean_energy.hpp>
 #include <pliant/fem/material.hpp>
+#include <pliant/linalg/serial_openmp.hpp>
 #include <pliant/solvers/statics_solver.hpp>
 
 #include <nanobind/stl/optional.h>
@@ -279,6 +280,11 @@ void bind_fem(nb::module_& m) {
 
   m.def("available_linear_solvers", &available_linear_solvers);
   m.def("default_linear_solver", &default_linear_solver);
+  m.def("serial_openmp_regions", &serial_openmp_regions,
+        "OpenMP regions (CHOLMOD's, pliant's) run directly on the calling thread so far because they would "
+        "have had one thread: they skip the runtime's team set-up and its barrier's system call.");
+  m.def("serial_openmp_shortcut", &serial_openmp_shortcut,
+        "Whether such regions skip the OpenMP runtime in this process (the runtime is called for the others).");
 }
 
 }  // namespace pliant::bindings

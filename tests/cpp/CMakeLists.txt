@@ -17,6 +17,7 @@ add_executable(pliant_tests
   energies/test_energy_derivatives.cpp
   linalg/test_block_assembler.cpp
   linalg/test_linear_solver.cpp
+  linalg/test_serial_openmp.cpp
   solvers/test_statics_solver.cpp
   solvers/test_statics_physics.cpp
   solvers/test_stability.cpp
@@ -34,6 +35,10 @@ add_executable(pliant_tests
   control/test_clearance_barrier.cpp)
 target_include_directories(pliant_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(pliant_tests PRIVATE pliant::core pliant_warnings GTest::gtest GTest::gtest_main)
+find_package(OpenMP COMPONENTS CXX)  # the tests of linalg/serial_openmp.hpp open regions of their own
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(pliant_tests PRIVATE OpenMP::OpenMP_CXX)
+endif()
 target_compile_definitions(pliant_tests PRIVATE PLIANT_TEST_DATA_DIR="${CMAKE_CURRENT_BINARY_DIR}"
                                                PLIANT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(stream/stream_tests.cmake)

@@ -178,3 +178,16 @@ def test_blas_threads_are_one_unless_pliant_blas_threads_says_otherwise():
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
         assert out.stdout.strip() == expected, (value, out.stdout)
+
+
+@pytest.mark.skipif(not pliant._core.with_cholmod, reason="built without CHOLMOD")
+def test_cholmods_one_thread_openmp_regions_skip_the_runtime():
+    # in the module as Python loads it: CHOLMOD's per-supernode OpenMP regions (one thread each)
+    # reach pliant's GOMP_parallel and run directly, without the runtime's team and barrier
+    code = ("from pliant import scenes; from pliant._core import fem; b = scenes.yumi_bar(); "
+            "n = fem.serial_openmp_regions(); b.solve(b.theta0 + 0.01); "
+            "print(fem.serial_openmp_shortcut(), fem.serial_openmp_regions() - n)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    shortcut, regions = out.stdout.split()
+    assert shortcut == "True" and int(regions) > 100, out.stdout  # about 320 per factorization

@@ -24,6 +24,8 @@ namespace {
 // on a 2-core machine the oversubscribed, short regions made factorizations 5x slower (1.5 ms
 // -> 7 ms on the default bar). Our callers parallelise at a coarser level, so keep CHOLMOD's
 // regions on the calling thread for the duration of a call and restore the setting afterwards.
+// Those regions, and the ones whose `if` clause is false, then skip the OpenMP runtime entirely
+// (serial_openmp.cpp).
 class SerialOpenMpScope {
  public:
   SerialOpenMpScope() {
