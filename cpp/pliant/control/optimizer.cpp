@@ -102,8 +102,9 @@ OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX&
     if (slope >= 0) continue;  // projection turned the step uphill: shorten it
     // every trial starts from the current equilibrium, so all stay on its branch
     return_to_current(problem);
-    if (!problem.evaluate(trial, &f, &g, true)) continue;  // statics failed there: shorter step
+    if (!problem.evaluate_trial(trial, &f)) continue;  // statics failed there: shorter step
     if (f <= f_ + options_.armijo * slope) {
+      if (!problem.finish_trial(&g)) continue;  // an unstable equilibrium: shorter step
       last_alpha_ = alpha;
       accept(problem, f, g);
       return OptimizerStatus::MAX_ITERATIONS;
@@ -317,7 +318,9 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       // predicted decrease of the local quadratic model
       const double predicted = -(g_.dot(step) + 0.5 * step.dot(H * step));
       return_to_current(problem);
-      const bool solved = problem.evaluate(trial, &f, &g, true);
+      // an unstable equilibrium counts as a failed solve (found only for a decrease: a rejected
+      // trial costs no factorization at its solution)
+      const bool solved = problem.evaluate_trial(trial, &f) && (!(f < f_) || problem.finish_trial(&g));
       if (solved && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
         accept(problem, f, g);

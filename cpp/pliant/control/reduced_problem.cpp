@@ -29,6 +29,19 @@ bool ReducedProblem::evaluate(ConstRef<VecX> theta, double* f, VecX* g, bool tri
   return true;
 }
 
+bool ReducedProblem::evaluate_trial(ConstRef<VecX> theta, double* f) {
+  const bool at_state = scene_.solved() && theta == scene_.theta();
+  if (!at_state && !scene_.solve_trial(theta).converged()) return false;
+  *f = value();
+  return true;
+}
+
+bool ReducedProblem::finish_trial(VecX* g) {
+  if (!scene_.check_stable()) return false;
+  *g = gradient();
+  return true;
+}
+
 double ReducedProblem::value() const { return objective_.value(scene_.positions(), scene_.theta()); }
 
 VecX ReducedProblem::gradient() {

@@ -17,6 +17,14 @@ class ReducedProblem {
   /// at its previous state, when statics fails there. A `trial` point (a line-search or
   /// trust-region candidate) is solved without continuation.
   bool evaluate(ConstRef<VecX> theta, double* f, VecX* g, bool trial = false);
+  /// A line-search trial in two parts, so a rejected trial costs no factorization at its
+  /// solution and no gradient: evaluate_trial solves statics at theta (ShapeScene::solve_trial)
+  /// and gives O; finish_trial, for a trial the line search accepts, checks that its
+  /// equilibrium is stable and gives dO/dtheta. Each returns false where evaluate(theta, f, g,
+  /// true) would have (statics failed, or an unstable equilibrium); the scene is then left at
+  /// the trial's state, to be reset by the caller as after any rejected trial.
+  bool evaluate_trial(ConstRef<VecX> theta, double* f);
+  bool finish_trial(VecX* g);
   /// Gradient at the scene's current state (after a successful evaluate).
   VecX gradient();
   /// Stacked residuals and their theta-Jacobian (through dx/dtheta) at the current state.

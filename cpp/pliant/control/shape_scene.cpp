@@ -124,6 +124,21 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta, bool continuation) {
   return s;
 }
 
+StaticsSummary ShapeScene::solve_trial(ConstRef<VecX> theta) {
+  ensure_built();
+  struct Defer {  // for this solve only, whatever it throws
+    StaticsSolver& solver;
+    explicit Defer(StaticsSolver& s) : solver(s) { solver.set_defer_final_factorization(true); }
+    ~Defer() { solver.set_defer_final_factorization(false); }
+  } defer{*solver_};
+  return solve(theta, false);
+}
+
+bool ShapeScene::check_stable() {
+  if (!solved_) throw std::logic_error("ShapeScene.check_stable: solve the scene first");
+  return solver_->factorize_exact_hessian();
+}
+
 StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
   // First-order start x + (dx/dtheta) dtheta when the exact factorization at the current
   // equilibrium is still held (the optimizers' Jacobians leave it there): one back-substitution

@@ -61,6 +61,14 @@ class ShapeScene {
   /// than to rescue (up to 30 more solves). @throws std::invalid_argument when theta has the
   /// wrong size or is not finite.
   StaticsSummary solve(ConstRef<VecX> theta, bool continuation = true);
+  /// An optimizer's trial point: solve(theta, false), but a converged solve does not factorize
+  /// the Hessian at its solution (StaticsSolver::set_defer_final_factorization), which a trial
+  /// the line search rejects never needs. So CONVERGED does not yet say the equilibrium is
+  /// stable: check_stable() does, for a trial that is accepted.
+  StaticsSummary solve_trial(ConstRef<VecX> theta);
+  /// Factorizes the exact Hessian at the current state unless that is held; false when it is not
+  /// positive definite (an unstable equilibrium, which only solve_trial leaves as the state).
+  bool check_stable();
   /// The rest state solved at theta0 (the first solve); also resets to it later.
   StaticsSummary solve_reference();
   /// Solve statics at theta with Newton started from x_guess instead of the current state, e.g.

@@ -259,9 +259,11 @@ StaticsSummary StaticsSolver::solve() {
       chord = false;
     const bool chord_step = chord && s.residual > s.tolerance;
     const bool krylov_step = krylov && s.residual > s.tolerance;
+    // converged after a step, with the factorization at the solution left to whoever needs it
+    const bool deferred = defer_final_ && it > 0 && s.residual <= s.tolerance;
     if (chord_step || krylov_step) {
       factor_exact_ = false;  // what is held is not the Hessian at x
-    } else if (!(it == 0 && reuse) && !((chord || krylov) && s.residual <= s.tolerance)) {
+    } else if (!(it == 0 && reuse) && !((chord || krylov) && s.residual <= s.tolerance) && !deferred) {
       bool exact = false;
       const bool project = options_.projection == PsdProjection::ALWAYS;
       if (!factorize_current(x, project, s, &exact)) {
@@ -272,9 +274,13 @@ StaticsSummary StaticsSolver::solve() {
       factor_exact_ = exact;
       factor_revision_ = problem_->hessian_revision();
     }
-    factor_current_ = !(chord || krylov);
+    factor_current_ = !(chord || krylov) && !deferred;
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
+      if (deferred) {  // what is held is an earlier iterate's: factorize_exact_hessian() makes it
+        factor_exact_ = false;
+        break;
+      }
       // converged by chord or preconditioned steps: the held factorization is from elsewhere
       if (chord || krylov) factor_exact_ = false;
       if (!factor_exact_) {

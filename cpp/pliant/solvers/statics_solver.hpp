@@ -134,6 +134,12 @@ class StaticsSolver {
   /// the solve ends as INTERRUPTED, a failure like any other. Empty: never interrupted. Lets
   /// the interactive controller give up a long solve when the user has moved on.
   void set_interrupt(std::function<bool()> interrupt) { interrupt_ = std::move(interrupt); }
+  /// While set, a solve that converges does not factorize the Hessian at its solution: an
+  /// optimizer's trial point that its line search then rejects never needs it. The stability
+  /// check goes with it: such a CONVERGED state may be an unstable equilibrium until
+  /// factorize_exact_hessian() says it is not (the sensitivity and the adjoint call it).
+  void set_defer_final_factorization(bool defer) { defer_final_ = defer; }
+  bool defers_final_factorization() const { return defer_final_; }
   StaticsProblem& problem() { return *problem_; }
   const StaticsProblem& problem() const { return *problem_; }
   const LinearSolver& linear_solver() const { return *linear_; }
@@ -177,6 +183,7 @@ class StaticsSolver {
   int fixed_version_ = -1;
   std::uint64_t factor_revision_ = 0;
   bool factor_exact_ = false;
+  bool defer_final_ = false;  // see set_defer_final_factorization
   // the held factorization is of the exact Hessian at some earlier state, with today's pattern,
   // fixed nodes and Hessian-affecting parameters: a basis for chord steps
   bool chord_basis_ = false;

@@ -73,6 +73,27 @@ TEST(Optimizers, IterationCountsStayWhereTheyWere) {
   }
 }
 
+// A line-search trial in two parts gives evaluate()'s value and gradient, bit for bit, and a
+// trial that is never finished (rejected) costs no factorization at its solution.
+TEST(ReducedProblem, TrialsInTwoPartsMatchEvaluateAndDeferTheFactorization) {
+  ReachableTargets a, b;
+  ReducedProblem whole(*a.scene, a.objective), parts(*b.scene, b.objective);
+  const VecX theta = 0.5 * kTrue;
+  double f_whole = 0.0, f_parts = 0.0;
+  VecX g_whole, g_parts;
+  const long fa = a.scene->factorizations(), fb = b.scene->factorizations();
+  ASSERT_TRUE(whole.evaluate(theta, &f_whole, &g_whole, true));
+  ASSERT_TRUE(parts.evaluate_trial(theta, &f_parts));
+  EXPECT_EQ(f_parts, f_whole);
+  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa - 1);  // none at the solution yet
+  EXPECT_FALSE(b.scene->solver().has_exact_factorization());
+  EXPECT_FALSE(b.scene->solver().defers_final_factorization());  // for the trial's solve only
+  ASSERT_TRUE(parts.finish_trial(&g_parts));
+  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa);
+  EXPECT_EQ((g_parts - g_whole).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
                          ::testing::Values(OptimizerMethod::BFGS, OptimizerMethod::LBFGS, OptimizerMethod::GAUSS_NEWTON,
                                            OptimizerMethod::IPOPT),

@@ -105,8 +105,8 @@ struct Column {
     o.projection = PsdProjection::NEVER;  // keep the straight (symmetric) equilibrium
     solver = std::make_unique<StaticsSolver>(problem, o);
   }
-  // margin at shortening delta (m), and the axial force (N); margin <= 0 when not stable
-  std::pair<double, double> at(double delta) {
+  // the straight equilibrium at shortening delta (m)
+  StaticsSummary solve(double delta) {
     MatX3 pos(ends.size(), 3);
     for (Index k = 0; k < ends.size(); ++k) {
       pos.row(k) = mesh->rest_positions().row(ends[k]);
@@ -115,7 +115,11 @@ struct Column {
     solver->set_fixed_nodes(ends, pos);
     MatX3 start = mesh->rest_positions();
     start.col(0) *= 1.0 - delta / L;  // a uniform compression: Newton stays on the straight branch
-    const StaticsSummary s = solver->solve(start);
+    return solver->solve(start);
+  }
+  // margin at shortening delta (m), and the axial force (N); margin <= 0 when not stable
+  std::pair<double, double> at(double delta) {
+    const StaticsSummary s = solve(delta);
     const VecX g = problem->gradient(solver->positions());
     double force = 0.0;  // what the right end pushes back with
     for (Index k = 0; k < ends.size(); ++k)
@@ -145,6 +149,17 @@ TEST(StabilityMargin, VanishesAtTheEulerBucklingLoadOfAClampedColumn) {
   EXPECT_LT(critical, 1.20 * euler) << "critical " << critical << " N, Euler " << euler << " N";
   // and past it the straight column is no longer a stable equilibrium
   EXPECT_LE(c.at(1.2 * delta_euler * critical / euler).first, 0.0);
+  EXPECT_EQ(c.solve(1.2 * delta_euler * critical / euler).status, StaticsStatus::UNSTABLE);
+  // a solve that defers the factorization at its solution finds the same equilibrium, and
+  // factorize_exact_hessian() is what then says it is unstable
+  const VecX unstable = c.solver->positions();
+  c.solver->set_defer_final_factorization(true);
+  const StaticsSummary deferred = c.solve(1.2 * delta_euler * critical / euler);
+  c.solver->set_defer_final_factorization(false);
+  EXPECT_EQ(deferred.status, StaticsStatus::CONVERGED);
+  EXPECT_EQ((c.solver->positions() - unstable).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_FALSE(c.solver->has_exact_factorization());
+  EXPECT_FALSE(c.solver->factorize_exact_hessian());
 }
 
 }  // namespace

@@ -197,6 +197,30 @@ TEST(StaticsSolver, FactorizationAtSolutionIsTheExactHessian) {
   EXPECT_LT((H * y - rhs).norm() / rhs.norm(), 1e-9);
 }
 
+TEST(StaticsSolver, DeferredFinalFactorizationLeavesItToWhoNeedsIt) {
+  // the same iterates, one factorization fewer, and the exact one made on demand
+  BarScene plain_scene({10, 2, 2}), deferring_scene({10, 2, 2});
+  StaticsSolver plain(plain_scene.problem), deferring(deferring_scene.problem);
+  deferring.set_defer_final_factorization(true);
+  MatX3 lifted = plain_scene.anchor_rest;
+  lifted.col(2).array() += 0.01;
+  for (BarScene* scene : {&plain_scene, &deferring_scene}) scene->anchors->set_targets(lifted);
+  const StaticsSummary p = plain.solve(), d = deferring.solve();
+  ASSERT_TRUE(p.converged()) << p.brief_report();
+  ASSERT_TRUE(d.converged()) << d.brief_report();
+  EXPECT_EQ(d.iterations, p.iterations);
+  EXPECT_EQ(d.factorizations, p.factorizations - 1);
+  EXPECT_EQ((deferring.positions() - plain.positions()).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_TRUE(plain.has_exact_factorization());
+  EXPECT_FALSE(deferring.has_exact_factorization());
+  EXPECT_THROW(deferring.solve_with_hessian(MatX::Ones(deferring_scene.problem->num_dofs(), 1)), std::logic_error);
+  const long before = deferring.total_factorizations();
+  ASSERT_TRUE(deferring.factorize_exact_hessian());
+  EXPECT_EQ(deferring.total_factorizations(), before + 1);
+  const MatX rhs = MatX::Random(plain_scene.problem->num_dofs(), 2);
+  EXPECT_EQ((deferring.solve_with_hessian(rhs) - plain.solve_with_hessian(rhs)).cwiseAbs().maxCoeff(), 0.0);
+}
+
 TEST(StaticsSolver, InvertedStartIsAStatusAndLosesNothing) {
   BarScene scene({10, 2, 2});
   StaticsSolver solver(scene.problem);
