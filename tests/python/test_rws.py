@@ -71,8 +71,11 @@ class FakeController:
                     self.send_header("Set-Cookie", f"-http-session-={fake.session}; Path=/")
                 self.send_header("Content-Type", "application/xhtml+xml")
                 self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
+                try:
+                    self.end_headers()
+                    self.wfile.write(data)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client under test gave up first (the timeout test): nothing to tell it
 
             def handle_any(self):
                 length = int(self.headers.get("Content-Length", 0) or 0)
