@@ -1,32 +1,12 @@
 #include "common/derivative_checks.hpp"
+#include "linalg/held_box_stiffness.hpp"
 
-#include <pliant/energies/anchor_springs.hpp>
-#include <pliant/energies/neo_hookean_energy.hpp>
 #include <pliant/linalg/linear_solver.hpp>
-#include <pliant/mesh/generators.hpp>
 
 namespace pliant {
 namespace {
 
-// An elastic stiffness matrix held by springs at a few nodes: SPD, FEM-like.
-BlockAssembler stiffness_matrix(double spring) {
-  auto mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.2, 0.03, 0.03), {10, 2, 2}));
-  NeoHookeanEnergy elastic(mesh, Material{});
-  VecXi nodes(4);
-  nodes << 0, 1, 2, 3;
-  AnchorSprings springs(mesh->num_nodes(), nodes, mesh->rest_positions().topRows(4), spring);
-  BlockAssembler H(mesh->num_nodes());
-  elastic.declare_pattern(H);
-  springs.declare_pattern(H);
-  H.finalize();
-  elastic.bind(H);
-  springs.bind(H);
-  H.set_zero();
-  const VecX x = flatten(mesh->rest_positions());
-  elastic.add_hessian(x, H, false);
-  springs.add_hessian(x, H, false);
-  return H;
-}
+BlockAssembler stiffness_matrix(double spring) { return testing::held_box_stiffness({10, 2, 2}, spring); }
 
 TEST(LinearSolver, EverySolverSolvesAnSpdSystem) {
   const BlockAssembler H = stiffness_matrix(1e3);

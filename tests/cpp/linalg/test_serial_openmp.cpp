@@ -1,11 +1,10 @@
+#include "linalg/held_box_stiffness.hpp"
+
 #include <gtest/gtest.h>
 
-#include <pliant/energies/anchor_springs.hpp>
-#include <pliant/energies/neo_hookean_energy.hpp>
-#include <pliant/linalg/block_assembler.hpp>
+#include <pliant/common/config.hpp>
 #include <pliant/linalg/linear_solver.hpp>
 #include <pliant/linalg/serial_openmp.hpp>
-#include <pliant/mesh/generators.hpp>
 
 #include <algorithm>
 #include <vector>
@@ -62,34 +61,20 @@ TEST(SerialOpenMpTest, RegionsWithThreadsAndNestedOnesKeepTheirTeams) {
   }
 }
 
+#if PLIANT_WITH_CHOLMOD
 TEST(SerialOpenMpTest, CholmodsSerialRegionsTakeTheShortcut) {
-  const auto names = available_linear_solvers();
-  if (std::find(names.begin(), names.end(), "cholmod_supernodal") == names.end()) GTEST_SKIP() << "no CHOLMOD";
-  auto mesh = std::make_shared<const TetMesh>(make_box(Vec3(0.2, 0.03, 0.03), {20, 4, 4}));
-  NeoHookeanEnergy elastic(mesh, Material{});
-  VecXi nodes(4);
-  nodes << 0, 1, 2, 3;
-  AnchorSprings springs(mesh->num_nodes(), nodes, mesh->rest_positions().topRows(4), 1e3);
-  BlockAssembler H(mesh->num_nodes());
-  elastic.declare_pattern(H);
-  springs.declare_pattern(H);
-  H.finalize();
-  elastic.bind(H);
-  springs.bind(H);
-  H.set_zero();
-  const VecX x = flatten(mesh->rest_positions());
-  elastic.add_hessian(x, H, false);
-  springs.add_hessian(x, H, false);
+  const BlockAssembler H = testing::held_box_stiffness({20, 4, 4}, 1e3);
   auto solver = make_linear_solver("cholmod_supernodal");
   solver->analyze_pattern(H.matrix());
   const long before = serial_openmp_regions();
   ASSERT_TRUE(solver->factorize(H.matrix()));
   EXPECT_GT(serial_openmp_regions(), before + 10);  // its per-supernode regions, one thread each
-  const VecX b = VecX::Ones(x.size());
+  const VecX b = VecX::Ones(H.matrix().rows());
   const VecX y = solver->solve(b).col(0);
   EXPECT_LT((H.matrix().selfadjointView<Eigen::Upper>() * y - b).norm(), 1e-8 * b.norm());
 }
-#endif
+#endif  // PLIANT_WITH_CHOLMOD
+#endif  // _OPENMP
 
 }  // namespace
 }  // namespace pliant

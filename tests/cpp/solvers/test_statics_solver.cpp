@@ -6,6 +6,7 @@
 #include <pliant/mesh/generators.hpp>
 #include <pliant/solvers/statics_solver.hpp>
 
+#include <functional>
 #include <utility>
 
 namespace pliant {
@@ -119,12 +120,6 @@ TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
       EXPECT_LT(c.chord_steps, c.iterations);
     }
   }
-  StaticsOptions bad;
-  bad.chord_steps = -1;
-  EXPECT_FALSE(bad.is_valid(nullptr));
-  bad.chord_steps = 3;
-  bad.chord_contraction = 1.0;
-  EXPECT_FALSE(bad.is_valid(nullptr));
 }
 
 TEST(StaticsSolver, PreconditionedStepsReachNewtonsEquilibriumWithOneFactorization) {
@@ -142,12 +137,6 @@ TEST(StaticsSolver, PreconditionedStepsReachNewtonsEquilibriumWithOneFactorizati
       EXPECT_LT(k.factorizations, n.factorizations);
     }
   }
-  StaticsOptions bad;
-  bad.krylov_iterations = -1;
-  EXPECT_FALSE(bad.is_valid(nullptr));
-  bad.krylov_iterations = 10;
-  bad.krylov_tolerance = 0.0;
-  EXPECT_FALSE(bad.is_valid(nullptr));
 }
 
 TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
@@ -319,6 +308,18 @@ TEST(StaticsSolver, OptionsAreValidated) {
   opt = StaticsOptions{};
   opt.stagnation_window = -1;
   EXPECT_THROW(StaticsSolver(scene.problem, opt), std::invalid_argument);
+  // chord and preconditioned steps: counts >= 0, the contraction and tolerance in (0, 1)
+  const std::function<void(StaticsOptions&)> bad[] = {
+      [](StaticsOptions& o) { o.chord_steps = -1; },
+      [](StaticsOptions& o) { o.chord_steps = 3, o.chord_contraction = 1.0; },
+      [](StaticsOptions& o) { o.krylov_iterations = -1; },
+      [](StaticsOptions& o) { o.krylov_iterations = 10, o.krylov_tolerance = 0.0; },
+  };
+  for (const auto& make_bad : bad) {
+    opt = StaticsOptions{};
+    make_bad(opt);
+    EXPECT_FALSE(opt.is_valid(nullptr));
+  }
 }
 
 TEST(StaticsSolver, AllLinearSolversAndProjectionModesAgree) {
