@@ -177,6 +177,25 @@ MatX CholmodSolver::solve(ConstRef<MatX> rhs) const {
   return out;
 }
 
+std::unique_ptr<LinearSolver> CholmodSolver::twin(const SparseMatrix& upper) const {
+  auto t = std::make_unique<CholmodSolver>(mode_);
+  if (factor_ == nullptr) {
+    t->analyze_pattern(upper);
+    return t;
+  }
+  {
+    SerialOpenMpScope serial;
+    t->factor_ = cholmod_copy_factor(factor_, &t->common_);
+  }
+  if (t->factor_ == nullptr)
+    throw std::runtime_error("CHOLMOD could not copy a factor (status " + std::to_string(t->common_.status) + ")");
+  t->ok_ = ok_;
+  t->blas_threads_ = blas_threads_;
+  t->common_.fl = common_.fl;  // the analysis' figures, for describe()
+  t->common_.lnz = common_.lnz;
+  return t;
+}
+
 std::string CholmodSolver::describe() const {
   std::ostringstream s;
   s << "CHOLMOD " << (factor_ != nullptr && factor_->is_super ? "supernodal" : "simplicial") << " LL'";

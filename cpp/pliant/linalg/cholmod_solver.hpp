@@ -20,6 +20,8 @@ class CholmodSolver final : public LinearSolver {
   MatX solve(ConstRef<MatX> rhs) const override;
   bool has_factorization() const override { return ok_; }
   std::string describe() const override;
+  /// A copy of the analysed factor (cholmod_copy_factor): the same ordering and supernodes.
+  std::unique_ptr<LinearSolver> twin(const SparseMatrix& upper) const override;
   /// BLAS threads the numeric factorization runs on: one, PLIANT_BLAS_THREADS=N for N, or with
   /// PLIANT_BLAS_THREADS=auto every core for factorizations of at least kParallelBlasFlops.
   int blas_threads() const { return blas_threads_; }

@@ -20,6 +20,12 @@ MatX EigenLltSolver::solve(ConstRef<MatX> rhs) const {
   return llt_.solve(MatX(rhs));
 }
 
+std::unique_ptr<LinearSolver> EigenLltSolver::twin(const SparseMatrix& upper) const {
+  auto t = std::make_unique<EigenLltSolver>();
+  t->analyze_pattern(upper);
+  return t;
+}
+
 std::string EigenLltSolver::describe() const { return "Eigen SimplicialLLT (AMD ordering)"; }
 
 }  // namespace pliant

@@ -14,6 +14,8 @@ class EigenLltSolver final : public LinearSolver {
   MatX solve(ConstRef<MatX> rhs) const override;
   bool has_factorization() const override { return ok_; }
   std::string describe() const override;
+  /// A new solver that analyses `upper` (AMD is deterministic: the same ordering).
+  std::unique_ptr<LinearSolver> twin(const SparseMatrix& upper) const override;
 
  private:
   Eigen::SimplicialLLT<SparseMatrix, Eigen::Upper> llt_;

@@ -29,6 +29,11 @@ class LinearSolver {
   virtual bool has_factorization() const = 0;
   /// Short description of the factorization (method, fill-in), for reports.
   virtual std::string describe() const = 0;
+  /// A second solver of the same kind, with this one's analysis of the pattern of `upper`, so
+  /// that two factorizations of one pattern can be held at once (see StaticsOptions::
+  /// keep_factorization). It may also hold a copy of this one's factorization; its factorize()
+  /// gives the same factor for the same matrix. @pre analyze_pattern(upper) was called here.
+  virtual std::unique_ptr<LinearSolver> twin(const SparseMatrix& upper) const = 0;
 };
 
 /// Create a solver by name: "cholmod" (CHOLMOD, supernodal or simplicial as CHOLMOD judges

@@ -63,9 +63,15 @@ void StaticsSolver::set_options(const StaticsOptions& options) {
   if (!options.is_valid(&why)) throw_invalid("StaticsOptions: ", why);
   if (!linear_ || linear_->name() != options.linear_solver) {
     linear_ = make_linear_solver(options.linear_solver);
+    spare_.reset();
+    kept_ = spare_kept_ = Kept{};
     analyzed_version_ = -1;
     factor_current_ = false;
     chord_basis_ = false;
+  }
+  if (!options.keep_factorization) {
+    kept_ = spare_kept_ = Kept{};
+    spare_.reset();
   }
   options_ = options;
 }
@@ -76,7 +82,29 @@ void StaticsSolver::set_positions(ConstRef<MatX3> positions) {
   std::string why;
   if (!problem_->is_admissible(x, &why)) throw_invalid("StaticsSolver.set_positions: ", why);
   x_ = x;
+  moved();
+}
+
+void StaticsSolver::moved() {
   factor_current_ = false;
+  auto holds_x = [&](const Kept& k) {
+    return k.valid && k.revision == problem_->hessian_revision() && k.x == x_;
+  };
+  if (!holds_x(kept_)) {
+    if (!holds_x(spare_kept_)) return;
+    std::swap(linear_, spare_);
+    std::swap(kept_, spare_kept_);
+  }
+  factor_current_ = factor_exact_ = true;
+  factor_revision_ = chord_revision_ = kept_.revision;
+  chord_basis_ = true;
+}
+
+void StaticsSolver::keep_factorization() {
+  if (!options_.keep_factorization) return;
+  kept_.valid = true;
+  kept_.x = x_;
+  kept_.revision = factor_revision_;
 }
 
 void StaticsSolver::set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> positions) {
@@ -96,6 +124,7 @@ void StaticsSolver::set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> posit
   fixed_version_ = -1;
   factor_current_ = false;
   chord_basis_ = false;  // the fixed rows of the held matrix changed
+  kept_ = spare_kept_ = Kept{};
 }
 
 void StaticsSolver::clear_fixed_nodes() { set_fixed_nodes(VecXi(0), MatX3(0, 3)); }
@@ -107,6 +136,8 @@ void StaticsSolver::ensure_pattern() {
     analyzed_version_ = problem_->pattern_version();
     factor_current_ = false;
     chord_basis_ = false;
+    spare_.reset();
+    kept_ = spare_kept_ = Kept{};
     fixed_version_ = -1;
     diag_idx_.clear();
     for (int c = 0; c < H.matrix().cols(); ++c) diag_idx_.push_back(H.value_index(c, c));
@@ -145,6 +176,12 @@ double StaticsSolver::max_nodal_force(const VecX& g) const {
 }
 
 bool StaticsSolver::factorize_assembled() {
+  if (kept_.valid) {  // into the other factor, over the older kept one if any
+    if (!spare_) spare_ = linear_->twin(problem_->assembler().matrix());
+    std::swap(linear_, spare_);
+    std::swap(kept_, spare_kept_);
+  }
+  kept_.valid = false;
   ++total_factorizations_;
   return linear_->factorize(problem_->assembler().matrix());
 }
@@ -193,9 +230,12 @@ StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
   PLIANT_CHECK_SIZE(start.rows(), problem_->mesh().num_nodes(), "StaticsSolver.solve: rows of start");
   const VecX keep = x_;
   x_ = flatten(start);
-  factor_current_ = false;
+  moved();
   StaticsSummary s = solve();
-  if (s.status == StaticsStatus::INVALID_START) x_ = keep;  // a rejected start loses nothing
+  if (s.status == StaticsStatus::INVALID_START) {  // a rejected start loses nothing
+    x_ = keep;
+    moved();
+  }
   return s;
 }
 
@@ -380,6 +420,7 @@ StaticsSummary StaticsSolver::solve() {
     }
   }
   x_ = x;
+  if (s.converged() && factor_current_ && factor_exact_) keep_factorization();
   s.energy = E;
   s.time_seconds = total.seconds();
   return s;
@@ -435,6 +476,7 @@ bool StaticsSolver::factorize_exact_hessian() {
   factor_revision_ = problem_->hessian_revision();
   chord_basis_ = factor_current_;
   chord_revision_ = factor_revision_;
+  if (factor_current_) keep_factorization();
   return factor_current_;
 }
 

@@ -62,6 +62,14 @@ struct StaticsOptions {
   /// reasonable value to turn them on.
   int krylov_iterations = 0;
   double krylov_tolerance = 1e-3;
+  /// Keep the exact factorizations at the two latest states where one was made (converged
+  /// solutions, factorize_exact_hessian) in two factors, a new factorization overwriting the
+  /// older, and take one back on a return to exactly its state (set_positions there: an
+  /// optimizer's rejected trial point, a failed solve, ShapeScene::set_state), which then costs
+  /// no factorization and still allows the first-order start. Memory: a second factor, nnz(L)
+  /// doubles as CHOLMOD reports it (0.6 MB on the default bar of 1458 tets, 10 MB at 11664 tets,
+  /// 180 MB at 93312), a little more for a supernodal one.
+  bool keep_factorization = true;
   /// @returns false and fills *why when an option is out of range.
   bool is_valid(std::string* why) const;
 };
@@ -165,7 +173,11 @@ class StaticsSolver {
   void apply_fixed(VecX& g) const;
   void apply_fixed_to_matrix();
   bool factorize_current(const VecX& x, bool project, StaticsSummary& s, bool* exact);
-  bool factorize_assembled();  // the assembled matrix, counted
+  bool factorize_assembled();  // the assembled matrix, counted; never over a kept factorization
+  // keep the exact factorization linear_ holds at x_ (StaticsOptions::keep_factorization)
+  void keep_factorization();
+  // x_ moved: the factorization is no longer at x_, unless one kept is x_'s
+  void moved();
   /// d ~ -H(x)^-1 g by conjugate gradients preconditioned with the held factorization, H(x)
   /// assembled here. False (d unusable) on negative curvature or no convergence within the limit.
   bool preconditioned_newton_step(const VecX& x, const VecX& g, VecX& d, StaticsSummary& s);
@@ -189,6 +201,14 @@ class StaticsSolver {
   bool chord_basis_ = false;
   std::uint64_t chord_revision_ = 0;
   bool factor_current_ = false;
+  // StaticsOptions::keep_factorization: which state's exact Hessian a factor holds, if kept
+  struct Kept {
+    bool valid = false;
+    VecX x;
+    std::uint64_t revision = 0;
+  };
+  std::unique_ptr<LinearSolver> spare_;  // the second factor, analysed like linear_
+  Kept kept_, spare_kept_;               // what linear_ and spare_ hold
   std::function<bool()> interrupt_;
   long total_factorizations_ = 0;
 };

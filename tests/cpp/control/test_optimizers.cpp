@@ -94,6 +94,26 @@ TEST(ReducedProblem, TrialsInTwoPartsMatchEvaluateAndDeferTheFactorization) {
   EXPECT_EQ(b.scene->positions(), a.scene->positions());
 }
 
+// After a rejected trial the line search goes back to the current state, whose factorization
+// was kept: the next trial costs what it would have cost first, and finds the same equilibrium.
+TEST(ReducedProblem, RejectedTrialLeavesTheCurrentFactorizationForTheNext) {
+  ReachableTargets a, b;
+  ReducedProblem first(*a.scene, a.objective), second(*b.scene, b.objective);
+  const VecX theta0 = a.scene->theta(), x0 = a.scene->positions();
+  ASSERT_TRUE(a.scene->solver().has_exact_factorization());
+  double f = 0.0, f_rejected = 0.0;
+  ASSERT_TRUE(second.evaluate_trial(kTrue, &f_rejected));  // rejected: back to the current state
+  b.scene->set_state(theta0, x0);
+  EXPECT_TRUE(b.scene->solver().has_exact_factorization());
+  const long fa = a.scene->factorizations(), fb = b.scene->factorizations();
+  const VecX shorter = 0.5 * kTrue;
+  ASSERT_TRUE(first.evaluate_trial(shorter, &f));
+  ASSERT_TRUE(second.evaluate_trial(shorter, &f_rejected));
+  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa);
+  EXPECT_EQ(f_rejected, f);
+  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
                          ::testing::Values(OptimizerMethod::BFGS, OptimizerMethod::LBFGS, OptimizerMethod::GAUSS_NEWTON,
                                            OptimizerMethod::IPOPT),

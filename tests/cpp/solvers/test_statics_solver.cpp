@@ -74,13 +74,17 @@ TEST(StaticsSolver, WarmResolveAfterSmallAnchorMoveTakesFewIterations) {
   EXPECT_TRUE(solver.has_exact_factorization());
 }
 
-// A solve started away from the held factorization's state (as from a first-order prediction).
+// A solve started away from the held factorization's state, as from a first-order prediction:
+// the bar tilted about its left end so that its right end is lifted with the grip.
 StaticsSummary solve_after_lifting(BarScene& scene, StaticsSolver& solver, double lift) {
   MatX3 moved = scene.anchor_rest;
   for (Index k = 0; k < moved.rows(); ++k)
     if (moved(k, 0) > 0) moved(k, 2) += lift;
   scene.anchors->set_targets(moved);
-  return solver.solve(as_positions(solver.positions()));
+  MatX3 start = as_positions(solver.positions());
+  const MatX3& rest = scene.mesh->rest_positions();
+  start.col(2).array() += lift * (rest.col(0).array() + 0.16) / 0.32;
+  return solver.solve(start);
 }
 
 // Two default bars solved, then both lifted by `lift`: one solved with `options`, one by plain
@@ -208,6 +212,71 @@ TEST(StaticsSolver, DeferredFinalFactorizationLeavesItToWhoNeedsIt) {
   EXPECT_EQ(deferring.total_factorizations(), before + 1);
   const MatX rhs = MatX::Random(plain_scene.problem->num_dofs(), 2);
   EXPECT_EQ((deferring.solve_with_hessian(rhs) - plain.solve_with_hessian(rhs)).cwiseAbs().maxCoeff(), 0.0);
+}
+
+TEST(StaticsSolver, KeptFactorizationIsTakenBackOnReturningToItsState) {
+  // an optimizer's rejected trial: solve elsewhere, then go back to the earlier equilibrium,
+  // with each linear solver (CHOLMOD copies its factor, Eigen analyses again)
+  for (const std::string name : available_linear_solvers()) {
+    SCOPED_TRACE(name);
+    StaticsOptions options;
+    options.linear_solver = name;
+    BarScene scene({10, 2, 2});
+    StaticsSolver solver(scene.problem, options);
+    ASSERT_TRUE(solver.solve().converged());
+    const VecX x0 = solver.positions();
+    const MatX rhs = MatX::Random(scene.problem->num_dofs(), 2);
+    const MatX y0 = solver.solve_with_hessian(rhs);
+    MatX3 lifted = scene.anchor_rest;
+    lifted.col(2).array() += 0.01;
+    scene.anchors->set_targets(lifted);
+    const StaticsSummary trial = solver.solve();
+    ASSERT_TRUE(trial.converged()) << trial.brief_report();
+    ASSERT_GT(trial.factorizations, 0);
+    scene.anchors->set_targets(scene.anchor_rest);
+    const long before = solver.total_factorizations();
+    solver.set_positions(as_positions(x0));
+    ASSERT_TRUE(solver.has_exact_factorization());
+    EXPECT_EQ((solver.solve_with_hessian(rhs) - y0).cwiseAbs().maxCoeff(), 0.0);  // the same factor
+    const StaticsSummary back = solver.solve();  // already balanced: no factorization
+    EXPECT_TRUE(back.converged()) << back.brief_report();
+    EXPECT_EQ(back.factorizations, 0);
+    EXPECT_EQ(solver.total_factorizations(), before);
+    // the two latest states' are kept, a new one replacing the older
+    scene.anchors->set_targets(lifted);
+    ASSERT_TRUE(solver.solve().converged());
+    const VecX x1 = solver.positions();
+    lifted.col(2).array() += 0.01;
+    scene.anchors->set_targets(lifted);
+    ASSERT_TRUE(solver.solve().converged());
+    const VecX x2 = solver.positions();
+    const long kept = solver.total_factorizations();
+    for (const VecX* x : {&x1, &x2, &x1}) {
+      solver.set_positions(as_positions(*x));
+      EXPECT_TRUE(solver.has_exact_factorization());
+    }
+    solver.set_positions(as_positions(x0));
+    EXPECT_FALSE(solver.has_exact_factorization());
+    EXPECT_EQ(solver.total_factorizations(), kept);
+    // a Hessian-affecting change makes the kept factorization stale
+    scene.anchors->set_stiffness(2.0 * scene.anchors->stiffness());
+    solver.set_positions(as_positions(x0));
+    solver.set_positions(as_positions(x1));
+    EXPECT_FALSE(solver.has_exact_factorization());
+  }
+  // switched off, a return costs a factorization as before
+  BarScene scene({10, 2, 2});
+  StaticsOptions off;
+  off.keep_factorization = false;
+  StaticsSolver solver(scene.problem, off);
+  ASSERT_TRUE(solver.solve().converged());
+  const VecX x0 = solver.positions();
+  MatX3 lifted = scene.anchor_rest;
+  lifted.col(2).array() += 0.01;
+  scene.anchors->set_targets(lifted);
+  ASSERT_TRUE(solver.solve().converged());
+  solver.set_positions(as_positions(x0));
+  EXPECT_FALSE(solver.has_exact_factorization());
 }
 
 TEST(StaticsSolver, InvertedStartIsAStatusAndLosesNothing) {
