@@ -658,9 +658,12 @@ void bind_control(nb::module_& m) {
       .def("state", &InteractiveController::state, nb::call_guard<nb::gil_scoped_release>())
       .def("history", &InteractiveController::history, nb::call_guard<nb::gil_scoped_release>())
       .def("restore", &InteractiveController::restore, "theta"_a, "x"_a, "nodes"_a, "targets"_a, "centerline"_a)
-      .def("set_parameters", &InteractiveController::set_parameters, "parameters"_a,
+      .def("set_parameters", &InteractiveController::set_parameters, "parameters"_a, "observed_theta"_a = VecX(),
+           "observed_x"_a = VecX(),
            "Stage new model parameters (applied between iterations: the object re-solved at the published\n"
-           "joints, the optimizer restarted from there); state.parameters_version counts those applied.")
+           "joints, the optimizer restarted from there); state.parameters_version counts those applied.\n"
+           "observed_x (3n, m), the equilibrium the real object was seen in at observed_theta: the object is\n"
+           "then re-solved from it, onto the branch the real object is on.")
       .def_prop_ro("parameters_staged", &InteractiveController::parameters_staged)
       .def("published_twin", &InteractiveController::published_twin, "timeout"_a = 30.0,
            nb::call_guard<nb::gil_scoped_release>(),

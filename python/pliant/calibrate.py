@@ -513,6 +513,9 @@ class CalibrationResult:
     wall_time: float                #: s
     cpu_time: float                 #: s
     cost_history: list = field(default_factory=list)  #: 1/2 |r|^2 (m^2) after each accepted step
+    #: per pose, observations' order: the equilibrium (flat 3n, m) the fitted model is in at its
+    #: joints, the one that reproduces its markers (the branch the object was observed on)
+    equilibria: list = field(default_factory=list)
 
     def summary(self) -> str:
         """A table: each parameter's start, fit and standard deviation, then the residuals."""
@@ -671,7 +674,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
         sigma=float(math.sqrt(sigma2)) if dof > 0 else float("nan"), iterations=iterations,
         statics_solves=sum(c.statics_solves for c in cores) - solves0, converged=converged, message=message,
         unidentifiable=unidentifiable, wall_time=time.perf_counter() - t_wall, cpu_time=time.process_time() - t_cpu,
-        cost_history=history)
+        cost_history=history, equilibria=[np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores])
 
 
 def _unidentifiable(J: np.ndarray, names: list) -> list:
@@ -737,7 +740,10 @@ class ClosedLoop:
     when the observed joints are within ``match`` rad of the published ones, or ``x`` if given;
     else from the reference configuration), so the fit follows the branch the robot moved the
     object along. The ``keep`` latest poses are kept. A fit that fails (statics at a pose) raises,
-    and neither the observation nor new parameters are kept.
+    and neither the observation nor new parameters are kept. The controller gets, with the
+    parameters, the equilibrium the fit found at the newest pose (the one matching its markers),
+    so its model moves onto the branch the real object is on if it was on another (a bar held at
+    both ends can bow up or down under the same joints).
     """
 
     def __init__(self, controller, fit=("E",), bounds: dict | None = None, keep: int = 8, match: float = 0.02,
@@ -803,7 +809,9 @@ class ClosedLoop:
             result = calibrate(types.SimpleNamespace(core=self._model), Observations(poses), fit=self.fit,
                                bounds=self.bounds, warn=self.warn)
             _check_solved(self._model.set_parameters(result.parameters), "the fitted parameters")
-            self.controller.set_parameters(result.parameters)
+            # with the state the fit found at this pose: the model goes onto the branch the
+            # object was observed on, where x(theta) has several
+            self.controller.set_parameters(result.parameters, observed=(theta, result.equilibria[-1]))
             self._poses = poses
             self.results.append(result)
         return result

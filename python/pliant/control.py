@@ -426,15 +426,24 @@ class Controller:
                                np.ascontiguousarray(x, dtype=np.float64).reshape(-1), nodes, pts, curve)
             self._targets = {int(k): p.copy() for k, p in zip(nodes, pts)}
 
-    def set_parameters(self, parameters: SceneParameters) -> None:
+    def set_parameters(self, parameters: SceneParameters, observed=None) -> None:
         """New model parameters (material, grip stiffness, grip offsets; e.g. fitted to the real
         object by :class:`pliant.calibrate.ClosedLoop`), applied between iterations: the object
         is re-solved at the published joints under them, from the equilibrium it is on there, and
         the optimizer restarts from that state on the same targets. ``state.parameters_version``
         counts the updates applied (it reaches :attr:`parameters_staged`); an update the object
         has no equilibrium under is refused, ``state.parameters_error`` saying why, and the
-        previous parameters kept. ValueError for invalid parameters."""
-        self._core.set_parameters(parameters)
+        previous parameters kept. ``observed=(theta, x)``: the equilibrium (x, (n, 3) or flat, m)
+        the real object was seen in at joints theta; the object is then re-solved from it, so the
+        model goes onto the branch the real object is on (if Newton does not converge from
+        there, it stays where the parameters alone put it). The robot does not move for it.
+        ValueError for invalid parameters or an observed state of the wrong size or not finite."""
+        if observed is None:
+            self._core.set_parameters(parameters)
+            return
+        theta, x = observed
+        self._core.set_parameters(parameters, np.asarray(theta, dtype=np.float64).reshape(-1),
+                                  np.asarray(x, dtype=np.float64).reshape(-1))
 
     @property
     def parameters_staged(self) -> int:

@@ -56,11 +56,15 @@ def measure(real, markers):
 
 
 def test_observations_of_the_real_object_correct_the_model_and_the_real_object_meets_the_target():
+    # the middle of the bar moved sideways: a lift would press the bar between the grippers, where
+    # it can bow up or down, and which way the softer real bar goes depends on the path the
+    # controller took (see the next test)
+    real_e = 15e3
     model = scenes.yumi_bar()
     real = model.core.twin()  # the "real" bar: the same robot and grips, a softer foam
-    assert real.set_parameters(softer(model.core.parameters)).converged
+    assert real.set_parameters(softer(model.core.parameters, real_e)).converged
     node = top_middle_node(model)
-    target = model.positions[node] + np.array([0.0, 0.0, 0.03])
+    target = model.positions[node] + np.array([0.0, 0.04, 0.0])
     markers = calibrate.surface_markers(model.mesh, 20, seed=1)
     ctl = control.Controller(model)
     loop = calibrate.ClosedLoop(ctl, fit=("E",))
@@ -72,7 +76,7 @@ def test_observations_of_the_real_object_correct_the_model_and_the_real_object_m
         assert real_miss > 2e-3  # the model's answer misses on the real foam
 
         result = loop.observe(before.theta, markers, measure(real, markers))
-        assert result.values["youngs_modulus"] == pytest.approx(REAL_E, rel=5e-3)
+        assert result.values["youngs_modulus"] == pytest.approx(real_e, rel=5e-3)
         assert ctl.parameters_staged == 1
         assert loop.parameters.material.youngs_modulus == result.values["youngs_modulus"]
         assert wait_until(lambda: ctl.state.parameters_version == 1, 30.0)  # applied between iterations
@@ -95,6 +99,38 @@ def test_observations_of_the_real_object_correct_the_model_and_the_real_object_m
             ctl.set_parameters(bad)
     with pytest.raises(ValueError, match="unknown parameter"):
         calibrate.ClosedLoop(ctl, fit=("stiffness of the moon",))
+
+
+def test_the_model_takes_the_branch_the_real_object_was_observed_on():
+    # a 3 cm lift of the bar's middle: the model's bar bows up to it, the softer real bar (moved
+    # along the same joint path) may bow down instead, 25 mm lower. The fit reproduces the
+    # markers on the real bar's branch, and the controller takes that equilibrium with the
+    # parameters: the model then agrees with the real bar, whichever branch that is on
+    model = scenes.yumi_bar()
+    real = model.core.twin()
+    assert real.set_parameters(softer(model.core.parameters)).converged
+    node = top_middle_node(model)
+    target = model.positions[node] + np.array([0.0, 0.0, 0.03])
+    markers = calibrate.surface_markers(model.mesh, 20, seed=1)
+    ctl = control.Controller(model)
+    loop = calibrate.ClosedLoop(ctl, fit=("E",))
+    with ctl:
+        ctl.set_target(node, target)
+        before = track(real, ctl)
+        result = loop.observe(before.theta, markers, measure(real, markers))
+        assert result.rms_mm < 1e-3
+        assert np.max(np.abs(result.equilibria[-1] - real.positions.reshape(-1))) < 1e-5
+        assert wait_until(lambda: ctl.state.parameters_version == 1, 30.0)
+        state = ctl.state
+        if not np.array_equal(state.theta, real.theta):  # the robot moved on since
+            assert real.follow(state.theta).reached
+        assert np.max(np.abs(state.x - real.positions)) < 1e-4
+        # a state of the wrong size is refused before anything is staged
+        with pytest.raises(ValueError, match="observed_x"):
+            ctl.set_parameters(loop.parameters, observed=(state.theta, state.x[:10]))
+        with pytest.raises(ValueError, match="not finite"):
+            ctl.set_parameters(loop.parameters, observed=(np.full(14, np.nan), state.x))
+        assert ctl.parameters_staged == 1
 
 
 def test_the_shaping_session_takes_fitted_parameters_while_its_controller_runs():

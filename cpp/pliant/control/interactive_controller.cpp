@@ -216,10 +216,20 @@ void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, Cons
   wake_cv_.notify_all();
 }
 
-void InteractiveController::set_parameters(const SceneParameters& parameters) {
+void InteractiveController::set_parameters(const SceneParameters& parameters, const VecX& observed_theta,
+                                           const VecX& observed_x) {
   scene_->check_parameters(parameters, "InteractiveController.set_parameters");
+  const bool observed = observed_theta.size() > 0 || observed_x.size() > 0;
+  if (observed) {
+    PLIANT_CHECK_SIZE(observed_theta.size(), scene_->robot().nq(), "InteractiveController.set_parameters: size of observed_theta");
+    PLIANT_CHECK_SIZE(observed_x.size(), 3 * scene_->mesh().num_nodes(), "InteractiveController.set_parameters: size of observed_x");
+    if (!observed_theta.allFinite() || !observed_x.allFinite())
+      throw_invalid("InteractiveController.set_parameters: the observed state is not finite");
+  }
   std::lock_guard<std::mutex> lock(staged_mutex_);
   staged_parameters_ = parameters;
+  staged_observed_.reset();
+  if (observed) staged_observed_ = Restore{observed_theta, observed_x};
   ++staged_parameters_version_;
   ++staged_version_;  // a change like an edit: a long step gives way to it, and it wakes the thread
   wake_cv_.notify_all();
@@ -255,11 +265,14 @@ void InteractiveController::serve_twin_requests(const ShapeScene* published) {
   }
 }
 
-bool InteractiveController::apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters) {
+bool InteractiveController::apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters,
+                                          std::optional<Restore>& observed) {
   std::lock_guard<std::mutex> lock(staged_mutex_);
   if (staged_version_ == applied_version_) return false;
   parameters = std::move(staged_parameters_);
   staged_parameters_.reset();
+  observed = std::move(staged_observed_);
+  staged_observed_.reset();
   VecXi nodes(static_cast<Index>(staged_targets_.size()));
   MatX3 targets(static_cast<Index>(staged_targets_.size()), 3);
   Index k = 0;
@@ -629,13 +642,30 @@ void InteractiveController::run() {
       serve_twin_requests(path_scene_.get());
       std::optional<Restore> restore;
       std::optional<SceneParameters> parameters;
-      const bool changed = apply_pending(restore, parameters);
+      std::optional<Restore> observed;
+      const bool changed = apply_pending(restore, parameters, observed);
       if (parameters) {
         // the object re-solved where the robot is, from the equilibrium it is on there; the
         // optimizer then goes on from that state (below: it is outside the optimizer's iterates)
         const SceneParameters before = path_scene_->parameters();
         const StaticsSummary s = path_scene_->set_parameters(*parameters);
         std::string refused;
+        if (s.converged() && observed) {
+          // and onto the branch the real object was seen on: from its observed equilibrium, moved
+          // along the straight joint path to the published joints if the robot moved since (on a
+          // scratch twin); a failure keeps the state above
+          try {
+            if (observed->theta == path_scene_->theta()) {
+              path_scene_->solve_from_guess(path_scene_->theta(), observed->x);
+            } else {
+              auto scratch = path_scene_->twin();
+              if (scratch->solve_from_guess(observed->theta, observed->x).converged() &&
+                  scratch->follow(path_scene_->theta(), options_.continuation_step).reached)
+                path_scene_->solve_from_guess(path_scene_->theta(), scratch->positions());
+            }
+          } catch (const std::invalid_argument&) {  // an inverted guess: not an equilibrium to take
+          }
+        }
         if (s.converged()) {
           scene_->set_state(path_scene_->theta(), path_scene_->positions());
           const StaticsSummary t = scene_->set_parameters(*parameters);  // already balanced: no Newton step

@@ -205,8 +205,17 @@ class InteractiveController {
   /// applied; one the object has no equilibrium under is refused (state().parameters_error) and
   /// the previous parameters kept. Undo states saved before an update are equilibria of the old
   /// model: a restore then lands where the new model puts the object at their joints.
-  /// @throws std::invalid_argument for invalid parameters or a wrong number of grip offsets.
-  void set_parameters(const SceneParameters& parameters);
+  ///
+  /// With observed_x (3n, m), the equilibrium the real object was seen in at observed_theta (e.g.
+  /// the calibration's fitted state that reproduces the markers), the object is then re-solved at
+  /// the published joints by Newton from observed_x: x(theta) can have several equilibria (a bar
+  /// buckled up or down), and the real object may be on another branch than the model was; this
+  /// puts the model on the real one. The robot does not move for it. If Newton does not converge
+  /// from there (the joints moved far since, an inverted guess), the object stays where the
+  /// parameters alone put it. @throws std::invalid_argument for invalid parameters, a wrong
+  /// number of grip offsets, or an observed state of the wrong size or not finite.
+  void set_parameters(const SceneParameters& parameters, const VecX& observed_theta = VecX(),
+                      const VecX& observed_x = VecX());
   /// Updates staged so far (state().parameters_version reaches it once all are applied).
   long parameters_staged() const { return staged_parameters_version_.load(); }
   /// An independent scene at the published state (joints, the equilibrium there, the parameters
@@ -240,7 +249,8 @@ class InteractiveController {
   };
   void run();
   // thread side: staged targets into the objective; staged parameters handed out
-  bool apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters);
+  bool apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters,
+                     std::optional<Restore>& observed);
   bool has_targets() const;
   void serve_twin_requests(const ShapeScene* published);  // thread side: answer published_twin()
   void classify(ControllerState& s, const VecX& theta, bool path_blocked) const;
@@ -260,6 +270,7 @@ class InteractiveController {
   MatX3 staged_centerline_;
   std::optional<Restore> staged_restore_;
   std::optional<SceneParameters> staged_parameters_;
+  std::optional<Restore> staged_observed_;  // the object as observed, with the staged parameters
   // published_twin() requests, served by the thread between iterations
   std::vector<std::promise<std::unique_ptr<ShapeScene>>> twin_requests_;
   std::atomic<long> staged_parameters_version_{0};

@@ -218,12 +218,13 @@ class ShapingSession:
             t.join()
         self._ctl.stop()
 
-    def set_parameters(self, parameters) -> None:
+    def set_parameters(self, parameters, observed=None) -> None:
         """New model parameters (e.g. fitted by :class:`pliant.calibrate.ClosedLoop`): the
-        controller re-solves the object where the robot is and re-targets (see
-        :meth:`pliant.control.Controller.set_parameters`); kept when the optimizer is switched."""
+        controller re-solves the object where the robot is, from ``observed=(theta, x)`` if
+        given, and re-targets (see :meth:`pliant.control.Controller.set_parameters`); kept when
+        the optimizer is switched."""
         with self._lock:
-            self._ctl.set_parameters(parameters)
+            self._ctl.set_parameters(parameters, observed=observed)
             self._parameters = parameters
 
     @property
