@@ -165,7 +165,9 @@ class StaticsSolver {
   /// zero in the result. @pre has_exact_factorization() or factorize_exact_hessian() succeeded.
   MatX solve_with_hessian(ConstRef<MatX> rhs) const;
   /// The last assembled Hessian (upper triangle, fixed-node rows and columns replaced by identity):
-  /// that of the last factorization, except after preconditioned steps of a solve that did not converge.
+  /// that of the last factorization, except after preconditioned steps of a solve that did not
+  /// converge, and after a return to a kept factorization's state (keep_factorization), whose
+  /// matrix is not kept: use solve_with_hessian, not this, for the Hessian at positions().
   const SparseMatrix& hessian() const { return problem_->assembler().matrix(); }
 
  private:
