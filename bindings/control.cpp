@@ -601,6 +601,7 @@ void bind_control(nb::module_& m) {
       .value("JOINT_LIMIT", ActiveConstraint::JOINT_LIMIT)
       .value("COLLISION", ActiveConstraint::COLLISION)
       .value("STABILITY", ActiveConstraint::STABILITY)
+      .value("BRANCH", ActiveConstraint::BRANCH)
       .def_prop_ro("word", [](ActiveConstraint c) { return to_string(c); });
 
   nb::class_<ControllerState>(m, "ControllerState")

@@ -263,7 +263,9 @@ class Controller:
     ``state.status`` says what is going on, in the words the GUI, sequences and the CLI share:
     ``idle`` (no targets), ``working``, ``converged`` (mean error within ``target_tolerance``, the
     robot there), ``best reachable`` (nothing left to improve; ``state.active_constraint`` and
-    ``state.status_text`` say what holds it: a joint limit, a collision, or reach), ``failed``.
+    ``state.status_text`` say what holds it: a joint limit, a collision, reach, or another
+    equilibrium branch: the optimizer kept finding its answer on a branch the object, moved along
+    the path, does not reach, e.g. a bar bowed down where the answer bows it up), ``failed``.
     ``state.stability_margin`` is the softest-mode eigenvalue of the object (1/s^2; zero at
     buckling) and ``state.snap_throughs`` counts jumps of the equilibrium along the path.
 

@@ -125,6 +125,13 @@ def test_the_model_takes_the_branch_the_real_object_was_observed_on():
         if not np.array_equal(state.theta, real.theta):  # the robot moved on since
             assert real.follow(state.theta).reached
         assert np.max(np.abs(state.x - real.positions)) < 1e-4
+        # then it settles: on the target if moving there flips the bar, else on this branch,
+        # saying so (it used to go on for ever, snapping between the two)
+        after = track(real, ctl)
+        assert after.status_text in ("converged", "best reachable (another equilibrium branch)"), after.status_text
+        if after.status_text != "converged":
+            assert after.active_constraint == control.ActiveConstraint.BRANCH
+        assert np.max(np.abs(after.x - real.positions)) < 1e-4
         # a state of the wrong size is refused before anything is staged
         with pytest.raises(ValueError, match="observed_x"):
             ctl.set_parameters(loop.parameters, observed=(state.theta, state.x[:10]))

@@ -35,6 +35,7 @@ const char* to_string(ActiveConstraint c) {
     case ActiveConstraint::JOINT_LIMIT: return "joint limit";
     case ActiveConstraint::COLLISION: return "collision";
     case ActiveConstraint::STABILITY: return "stability";
+    case ActiveConstraint::BRANCH: return "equilibrium branch";
   }
   return "unknown";
 }
@@ -48,6 +49,9 @@ void require(bool ok, const char* what) {
 // Spacing (rad, largest joint) of the points of a retraced route: close enough to follow the
 // path taken, far enough apart that the robot passes them without braking for each.
 constexpr double kRouteSpacing = 0.1;
+// arrivals with the optimizer's equilibrium on another branch than the path's, none bringing the
+// object closer, before the controller settles on the path's branch (see ActiveConstraint::BRANCH)
+constexpr int kBranchRetries = 3;
 
 }  // namespace
 
@@ -298,7 +302,8 @@ bool InteractiveController::has_targets() const {
   return node_targets_->num_residuals() > 0 || (centerline_ && centerline_->has_curve());
 }
 
-void InteractiveController::classify(ControllerState& s, const VecX& theta, bool path_blocked) const {
+void InteractiveController::classify(ControllerState& s, const VecX& theta, bool path_blocked,
+                                     bool branch_blocked) const {
   if (s.error <= options_.target_tolerance) {
     s.status = ControlStatus::CONVERGED;
     s.active_constraint = ActiveConstraint::NONE;
@@ -354,11 +359,16 @@ void InteractiveController::classify(ControllerState& s, const VecX& theta, bool
     text << (first ? "" : "; ") << "stability";
     first = false;
   }
+  if (branch_blocked) {
+    text << (first ? "" : "; ") << "another equilibrium branch";
+    first = false;
+  }
   if (first) text << "reach";
   text << ")";
   s.active_constraint = !limits.empty()       ? ActiveConstraint::JOINT_LIMIT
                         : !collisions.empty() ? ActiveConstraint::COLLISION
                         : unstable            ? ActiveConstraint::STABILITY
+                        : branch_blocked      ? ActiveConstraint::BRANCH
                                               : ActiveConstraint::REACH;
   s.status_text = text.str();
 }
@@ -601,6 +611,13 @@ void InteractiveController::run() {
     // optimizer's own iterates being on another branch: it goes on from the path's state)
     int failed_follows = 0;
     bool path_failed = false, path_blocked = false;
+    // arrivals since the targets last changed where the optimizer's equilibrium was on another
+    // branch than the path's (it restarts from the path's each time), and the best error the
+    // path had at them: when the optimizer keeps finding its answer on the other branch and the
+    // object comes no closer, it stops on the path's branch
+    int branch_snaps = 0;
+    double branch_best = std::numeric_limits<double>::infinity();
+    bool branch_blocked = false;
 
     auto bound_to_path = [&] { problem.set_bounds(path.position() - lead, path.position() + lead); };
     auto at_box = [&](const VecX& th) {  // pressed against the lead box (not against a joint limit)
@@ -722,6 +739,9 @@ void InteractiveController::run() {
         checked = false;
         failed_follows = 0;
         path_blocked = false;
+        branch_snaps = 0;
+        branch_best = std::numeric_limits<double>::infinity();
+        branch_blocked = false;
       }
       if (planning.valid() && planning.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
         ReturnPlan plan = planning.get();
@@ -784,7 +804,10 @@ void InteractiveController::run() {
         if (gap > options_.snap_tolerance) {
           note_snap(gap);
           sync_to_path();
-          done = false;
+          const double error = objective_.mean_target_error(path_scene_->positions());
+          branch_blocked = ++branch_snaps >= kBranchRetries && !(error < 0.99 * branch_best);
+          branch_best = std::min(branch_best, error);
+          done = branch_blocked;
           stall.clear();
         }
         if (parked) {
@@ -834,7 +857,7 @@ void InteractiveController::run() {
         s.status = ControlStatus::IDLE;
         s.status_text = to_string(s.status);
       } else {
-        classify(s, s.theta, path_blocked);
+        classify(s, s.theta, path_blocked, branch_blocked);
       }
       {
         std::lock_guard<std::mutex> lock(state_mutex_);

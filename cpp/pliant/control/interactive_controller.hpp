@@ -93,8 +93,11 @@ enum class ActiveConstraint {
   JOINT_LIMIT,  ///< a joint sits at or near its limit
   COLLISION,    ///< two robot parts are at the collision barrier's margin
   STABILITY,    ///< the stability barrier keeps the object from getting closer to buckling
+  /// the optimizer's answer lies on another equilibrium branch than the one the path moves the
+  /// object along (it needs a snap-through that moving there does not give): the best on this one
+  BRANCH,
 };
-/// "", "reach", "joint limit", "collision", "stability".
+/// "", "reach", "joint limit", "collision", "stability", "equilibrium branch".
 const char* to_string(ActiveConstraint c);
 
 /// The latest published state: the path point the robot is commanded to, with the object's
@@ -253,7 +256,7 @@ class InteractiveController {
                      std::optional<Restore>& observed);
   bool has_targets() const;
   void serve_twin_requests(const ShapeScene* published);  // thread side: answer published_twin()
-  void classify(ControllerState& s, const VecX& theta, bool path_blocked) const;
+  void classify(ControllerState& s, const VecX& theta, bool path_blocked, bool branch_blocked) const;
   std::shared_ptr<ShapeScene> scene_;
   std::unique_ptr<ShapeScene> path_scene_;
   std::function<bool(const VecX&)> path_fault_;
