@@ -10,7 +10,8 @@
   to 1% of the final error, and the peak memory of a process running only that case.
 
 Every optimizer row gives wall time, process CPU time and the CPU time of the thread that runs the
-optimizer (the rest is the element loops' worker threads; medians of --repeats runs; iterations
+optimizer (the rest is the element loops' worker threads), all three of the optimizer alone: the
+solve that puts the scene back at its start is outside the clocks (medians of --repeats runs; iterations
 and solves are the same each run), the statics factorizations per outer iteration, and the CPU time
 per iteration over its physical limit: one factorization and the nq back-substitutions of dx/dtheta
 (the least an iteration of a sensitivity-based method can cost), timed on the same mesh in the
@@ -54,14 +55,17 @@ def physical_limit_ms(scene) -> float:
     return (statistics.median(factor) + statistics.median(back)) * 1e3
 
 
-def timed(run, repeats: int):
+def timed(run, repeats: int, prepare=None):
     """(result of the last run, median wall s, median process CPU s, median CPU s of the calling
     thread alone) of `repeats` calls of run(): the calling thread runs the optimizer, the rest is
-    the element loops' worker threads."""
+    the element loops' worker threads. With `prepare`, each run is run(prepare()), prepare()
+    outside the clocks (e.g. the solve that puts the scene back at its start): the CPU times
+    then cover what the wall time (the result's own) covers."""
     walls, cpus, threads, r = [], [], [], None
     for _ in range(max(1, repeats)):
+        ready = prepare() if prepare is not None else None
         c0, t0 = time.process_time(), time.thread_time()
-        r = run()
+        r = run(ready) if prepare is not None else run()
         cpus.append(time.process_time() - c0)
         threads.append(time.thread_time() - t0)
         walls.append(r.wall_time)
@@ -81,11 +85,19 @@ def _row(case, method, r, wall, cpu, limit_ms, extra=None, thread_cpu=None):
     return row
 
 
-def fig5_case(scene, method, max_iterations=200):
+def fig5_start(scene):
+    """The Fig. 5 case set up: the scene back at theta0 (a solve from wherever it was), the
+    S-curve target. (centre-line term, objective)."""
     scene.solve(scene.theta0)
     centre = scene.centerline_target()
     centre.set_curve(s_curve(centre))
-    obj = scene.objective(centre)
+    return centre, scene.objective(centre)
+
+
+def fig5_case(scene, method, max_iterations=200, start=None):
+    """(result, centre-line term, objective) of Fig. 5 from fig5_start(scene), or from `start`
+    (what it returned)."""
+    centre, obj = start if start is not None else fig5_start(scene)
     return control.minimize(scene, obj, scene.theta0, method=method, max_iterations=max_iterations), centre, obj
 
 
@@ -115,17 +127,15 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
     bar_limit = physical_limit_ms(bar)
     methods = METHODS if not quick else ("gauss_newton",)
     for m in methods:
-        r, wall, cpu, own = timed(lambda: fig5_case(bar, m)[0], repeats)
+        r, wall, cpu, own = timed(lambda start: fig5_case(bar, m, start=start)[0], repeats, lambda: fig5_start(bar))
         rows.append(_row("fig5 S-curve (bar)", m, r, wall, cpu, bar_limit, thread_cpu=own))
         if m == "gauss_newton":
             _, centre, obj = fig5_case(bar, m)
             centre.set_curve(s_curve(centre, lift=0.02))
             converged = bar.theta.copy()
 
-            def retarget():
-                bar.solve(converged)
-                return control.minimize(bar, obj, converged, method=m, max_iterations=200)
-            r2, wall, cpu, own = timed(retarget, repeats)
+            r2, wall, cpu, own = timed(lambda _: control.minimize(bar, obj, converged, method=m, max_iterations=200),
+                                       repeats, lambda: bar.solve(converged))
             rows.append(_row("retarget +2 cm (bar)", m, r2, wall, cpu, bar_limit, thread_cpu=own))
     # fig 4 frame, four node targets
     frame = scenes.yumi_frame()
@@ -137,18 +147,19 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
     frame.solve(frame.theta0)
     frame_limit = physical_limit_ms(frame)
     for m in methods:
-        def fig4():
+        def fig4_start():
             frame.solve(frame.theta0)
-            obj = frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
-            return control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200)
-        r, wall, cpu, own = timed(fig4, repeats)
+            return frame.objective(frame.node_targets(corners, X[corners], weight=1e4))
+        r, wall, cpu, own = timed(lambda obj: control.minimize(frame, obj, frame.theta0, method=m, max_iterations=200),
+                                  repeats, fig4_start)
         rows.append(_row("fig4 frame, 4 node targets", m, r, wall, cpu, frame_limit, thread_cpu=own))
     return rows
 
 
 def scaling_case(cells: int) -> dict:
     scene = scenes.yumi_bar(mesh=make_bar(cells))
-    r, _, cpu, own = timed(lambda: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25)[0], 1)
+    r, _, cpu, own = timed(lambda start: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25,
+                                                   start=start)[0], 1, lambda: fig5_start(scene))
     limit = physical_limit_ms(scene)
     return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r, r.wall_time, cpu, limit,
                 {"ms_per_iteration": r.wall_time / max(1, r.iterations) * 1e3,

@@ -1,5 +1,7 @@
 """Shape control on the default YuMi + bar scene: sensitivities, objectives, optimizers."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -662,11 +664,31 @@ def test_coarse_to_fine_reaches_the_fine_optimum_in_a_few_fine_iterations():
     assert r.cpu_time > 0 and r.wall_time > 0
 
 
+def test_bench_timing_leaves_the_preparation_out_of_the_cpu_time():
+    # the wall time is the optimizer's own (result.wall_time): the CPU time beside it must cover
+    # the same, not also the solve that puts the scene back at its start
+    import types
+
+    from pliant.bench_control import timed
+
+    def burn():
+        end = time.process_time() + 0.2
+        while time.process_time() < end:
+            pass
+        return "ready"
+
+    seen = []
+    r, wall, cpu, own = timed(lambda ready: seen.append(ready) or types.SimpleNamespace(wall_time=0.001), 2, burn)
+    assert seen == ["ready", "ready"] and wall == 0.001
+    assert cpu < 0.1 and own < 0.1, (cpu, own)
+
+
 def test_bench_control_rows_give_cpu_time_factorizations_and_the_physical_limit():
-    from pliant.bench_control import COLUMNS, _row, fig5_case, physical_limit_ms, timed
+    from pliant.bench_control import COLUMNS, _row, fig5_case, fig5_start, physical_limit_ms, timed
 
     bar = pliant.scenes.yumi_bar()
-    r, wall, cpu, own = timed(lambda: fig5_case(bar, "gauss_newton", max_iterations=3)[0], 2)
+    r, wall, cpu, own = timed(lambda start: fig5_case(bar, "gauss_newton", max_iterations=3, start=start)[0], 2,
+                              lambda: fig5_start(bar))
     limit = physical_limit_ms(bar)
     row = _row("fig5", "gauss_newton", r, wall, cpu, limit, thread_cpu=own)
     assert 0 < row["thread_cpu_ms"] <= row["cpu_ms"] + 1.0  # the optimizer's thread is part of the process
