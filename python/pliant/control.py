@@ -92,9 +92,11 @@ def minimize(scene, objective: Objective, theta_start=None, method: str = "gauss
     current configuration). ``scene`` is a :class:`pliant.scenes.Scene` or a ShapeScene.
 
     ``method``: "gauss_newton" (Levenberg-Marquardt on the sensitivity Jacobian, the default and
-    the fastest here), "lbfgs" / "bfgs" (the paper's quasi-Newton; they can stall where the
-    object is close to buckling, since x(theta) is then nearly singular), or "ipopt" (joint
-    limits and collisions as hard constraints). ``options`` set OptimizerOptions fields.
+    the fastest on the centre-line case), "lbfgs" / "bfgs" (the paper's quasi-Newton; with
+    least-squares terms on a structured model, Gauss-Newton's matrix at each iterate plus a
+    secant model of the rest, which keeps them within 1.5x of LM near buckling and on par with
+    it on node targets), or "ipopt" (joint limits and collisions as hard constraints).
+    ``options`` set OptimizerOptions fields.
 
     For a Scene, a CONVERGED result is also checked physically (:meth:`pliant.scenes.Scene.validate`):
     one that fails (grips slipping more than 0.1 mm, a limit, a collision) is PHYSICS_CHECK_FAILED,

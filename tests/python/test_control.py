@@ -275,8 +275,15 @@ def test_user_term_written_in_python_is_called_from_cpp(scene):
     obj = scene.objective(term)
     x = scene.positions.reshape(-1)
     assert term.name == "height" and obj.value(x, scene.theta) == pytest.approx(100 * 0.5 * 0.03**2, rel=1e-9)
-    r = control.minimize(scene, obj, scene.theta0, method="lbfgs", max_iterations=60)
-    assert abs(scene.positions[node, 2] - (z0 + 0.03)) < 2e-3, r.brief_report()
+    # with the barriers (least-squares terms: the quasi-Newton methods' structured model), and
+    # alone (no least-squares part: the textbook methods)
+    bare = scene.objective(term, joint_limits=False, collisions=False, clearance=False)
+    assert sum(t.num_residuals for t in bare.terms) == 0
+    for o in (obj, bare):
+        for method in ("lbfgs", "bfgs"):
+            scene.solve(scene.theta0)
+            r = control.minimize(scene, o, scene.theta0, method=method, max_iterations=60)
+            assert abs(scene.positions[node, 2] - (z0 + 0.03)) < 2e-3, r.brief_report()
 
     class Broken(control.UserTerm):
         def value(self, x, theta):
@@ -481,12 +488,14 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
 # sensitivity factorize again costs one or two more per iteration (planted: 3.69 -> 5.83 on Fig. 5).
 # A trial the step rejects makes none at its solution (3 of Fig. 5's 32 solves: 3.69 -> 3.59), and
 # the next trial starts with the current state's factorization, kept aside (3.59 -> 3.48; the
-# quasi-Newton methods, which reject more trials, 5.27 -> 4.71 and 5.18 -> 4.68).
+# quasi-Newton methods, which reject more trials, 5.27 -> 4.71 and 5.18 -> 4.68 before their
+# structured model, 4.88 since: 161 in 33 iterations, 23 rejected trials; 5.26 without the kept
+# factorization, which the solver's own tests catch).
 PINNED_FACTORIZATIONS_PER_ITERATION = {
     ("fig5", "gauss_newton"): 3.48,
     ("fig4", "gauss_newton"): 3.5,
-    ("fig5", "bfgs"): 4.71,
-    ("fig5", "lbfgs"): 4.68,
+    ("fig5", "bfgs"): 4.88,
+    ("fig5", "lbfgs"): 4.88,
 }
 
 
@@ -497,13 +506,15 @@ def test_factorizations_per_iteration_stay_where_they_were(paper_case, case, met
     assert 1.0 <= per_iteration <= 1.1 * PINNED_FACTORIZATIONS_PER_ITERATION[case, method], r.brief_report()
 
 
-# The quasi-Newton methods restart from the Gauss-Newton model whenever a step is cut, which makes
-# their counts less regular than LM's: the same regression test, with a wider margin.
+# The quasi-Newton methods forget what they learnt whenever a step is cut, which makes their counts
+# less regular than LM's: the same regression test, with a wider margin. Their structured model
+# (Gauss-Newton at each iterate plus a secant model of the rest) took them from 49-50 to 33 on
+# Fig. 5 and from 23 to 9 on Fig. 4.
 PINNED_QUASI_NEWTON_ITERATIONS = {
-    ("fig5", "bfgs"): 49,
-    ("fig4", "bfgs"): 23,
-    ("fig5", "lbfgs"): 50,
-    ("fig4", "lbfgs"): 23,
+    ("fig5", "bfgs"): 33,
+    ("fig4", "bfgs"): 9,
+    ("fig5", "lbfgs"): 33,
+    ("fig4", "lbfgs"): 9,
 }
 
 

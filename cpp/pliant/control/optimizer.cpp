@@ -6,6 +6,7 @@
 
 #include <Eigen/Cholesky>
 #include <cmath>
+#include <deque>
 #include <sstream>
 
 namespace pliant {
@@ -119,69 +120,161 @@ OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX&
 
 namespace {
 
-// The Gauss-Newton model J^T J + (theta-only PSD terms) + mu I at the current point, for the
-// quasi-Newton methods' initial matrix: near buckling the reduced objective's curvature spans
-// many orders of magnitude, and a scaled identity needs far more iterations (each a statics
-// solve near a fold) to learn it than one Jacobian (nq back-substitutions) costs. Empty when the
-// objective has no least-squares part (user terms only): the methods then start from a scaled
-// identity, as textbook BFGS does.
-MatX gauss_newton_model(ReducedProblem& problem, double relative_damping) {
-  if (problem.objective().num_residuals() == 0) return MatX();
-  const MatX J = problem.residual_jacobian();
-  MatX H = J.transpose() * J + problem.theta_hessian();
-  const double mu = relative_damping * std::max(H.diagonal().mean(), 1e-300);
-  H.diagonal().array() += mu;
-  return H;
-}
-
-// Relative damping of that model, adapted like Levenberg-Marquardt's: less after a full step
-// was accepted, more after the line search had to cut it (the model trusted too far).
+// Relative damping of the quasi-Newton methods' Gauss-Newton part, adapted like
+// Levenberg-Marquardt's: less after a full step was accepted, more after the line search had to
+// cut it (the model trusted too far).
 double adapt_damping(double mu, double alpha) {
   return alpha >= 1.0 ? std::max(mu / 3.0, 1e-12) : std::min(mu * 4.0, 1e6);
 }
 
-class Bfgs final : public ThetaOptimizer {
+// The structured quasi-Newton model of an objective with least-squares terms (Dennis, Gay and
+// Welsch's, as in NL2SOL): at each iterate the Gauss-Newton matrix J^T J + C (J through dx/dtheta,
+// nq back-substitutions with the factorization statics holds; C the theta-only terms' PSD
+// Hessians), plus A, a secant approximation of the residuals' own curvature sum_i r_i
+// d2r_i/dtheta2, learnt from the steps: A s = y# with y# = (J+ - J)^T r+. Where the residuals
+// vanish at the solution (node targets the object can meet) A goes to zero and the steps become
+// Gauss-Newton's, which converge quadratically there where a secant model of the whole Hessian
+// converges only superlinearly; where they stay large (a curve the bar cannot take exactly) A
+// supplies what Gauss-Newton leaves out. `memory` > 0 builds A from the last `memory` steps only
+// (L-BFGS), 0 from every step since the last reset (BFGS).
+class StructuredModel {
  public:
-  explicit Bfgs(const OptimizerOptions& o) : ThetaOptimizer(o) {}
+  explicit StructuredModel(int memory) : memory_(memory) {}
+  void reset() {
+    pairs_.clear();
+    A_.resize(0, 0);
+    pending_ = false;
+  }
+  /// The step -(J^T J + C + A + mu m I)^-1 g at the problem's current state (m the mean diagonal
+  /// of J^T J + C), first taking in the last accepted step (remember) now that J is known here.
+  /// Without A where J^T J + C + A + mu m I is not positive definite.
+  VecX step(ReducedProblem& problem, const VecX& g, double mu) {
+    J_ = problem.residual_jacobian();
+    const VecX r = problem.residuals();
+    const Index n = g.size();
+    if (A_.size() == 0) A_ = MatX::Zero(n, n);
+    if (pending_) {
+      pending_ = false;
+      Pair q{s_, y_, (J_ - J_old_).transpose() * r};
+      if (memory_ > 0) {
+        pairs_.push_back(std::move(q));
+        if (static_cast<int>(pairs_.size()) > memory_) pairs_.pop_front();
+        A_.setZero();
+        for (const Pair& p : pairs_) update(A_, p);
+      } else {
+        update(A_, q);
+      }
+    }
+    MatX M = J_.transpose() * J_ + problem.theta_hessian();
+    const double shift = mu * std::max(M.diagonal().mean(), 1e-300);
+    M.diagonal().array() += shift;
+    Eigen::LDLT<MatX> with_a(M + A_);
+    if (with_a.info() == Eigen::Success && with_a.isPositive() && with_a.vectorD().minCoeff() > 0) {
+      const VecX p = -with_a.solve(g);
+      if (p.allFinite()) return p;
+    }
+    return -M.ldlt().solve(g);  // A misleads here: Gauss-Newton's step
+  }
+  /// An accepted step s with gradient change y, from the state step() was called at.
+  void remember(const VecX& s, const VecX& y) {
+    s_ = s;
+    y_ = y;
+    J_old_ = J_;
+    pending_ = s.dot(y) > 1e-12 * s.norm() * y.norm();
+  }
+
+ private:
+  struct Pair {
+    VecX s, y, ys;  // step, gradient change, structured secant (J+ - J)^T r+
+  };
+  // Dennis-Gay-Welsch: A sized down to the curvature seen along s, then the symmetric rank-two
+  // change that gives A s = y#, scaled by y (the gradient change), which keeps it invariant
+  static void update(MatX& A, const Pair& p) {
+    const double sy = p.s.dot(p.y);
+    if (!(sy > 0)) return;
+    const double sAs = p.s.dot(A * p.s);
+    if (sAs != 0.0) A *= std::min(1.0, std::abs(p.s.dot(p.ys)) / std::abs(sAs));
+    const VecX w = p.ys - A * p.s;
+    A += (w * p.y.transpose() + p.y * w.transpose()) / sy - (w.dot(p.s) / (sy * sy)) * (p.y * p.y.transpose());
+  }
+  int memory_;
+  std::deque<Pair> pairs_;
+  MatX A_, J_, J_old_;
+  VecX s_, y_;
+  bool pending_ = false;
+};
+
+// What BFGS and L-BFGS share: on objectives with least-squares terms, iterations on the
+// structured model (StructuredModel); a step the line search had to cut forgets what was learnt
+// (the objective bends faster than the model says, as near a fold of the equilibrium), a failed
+// line search retries once from a fresh model, damping adapts as Levenberg-Marquardt's does.
+class QuasiNewton : public ThetaOptimizer {
+ protected:
+  QuasiNewton(const OptimizerOptions& o, int memory) : ThetaOptimizer(o), structured_(memory) {}
+  static bool has_structure(const ReducedProblem& problem) { return problem.objective().num_residuals() > 0; }
+  void reset_structured() {
+    structured_.reset();
+    mu_ = options_.initial_damping;
+    fresh_ = true;
+  }
+  OptimizerStatus structured_step(ReducedProblem& problem) {
+    const VecX theta_old = theta_, g_old = g_;
+    const double f_old = f_;
+    const OptimizerStatus ls = line_search(problem, structured_.step(problem, g_, mu_));
+    if (ls != OptimizerStatus::MAX_ITERATIONS) {
+      if (!fresh_) {
+        reset_structured();
+        return structured_step(problem);
+      }
+      return ls;
+    }
+    fresh_ = false;
+    mu_ = adapt_damping(mu_, last_alpha_);
+    if (last_alpha_ < 1.0)
+      structured_.reset();
+    else
+      structured_.remember(theta_ - theta_old, g_ - g_old);
+    return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
+  }
+  StructuredModel structured_;
+  double mu_ = 1e-3;    // relative damping of the Gauss-Newton part
+  bool fresh_ = true;   // nothing learnt since the model was made
+};
+
+// Without least-squares terms (user terms only) the textbook methods, from steepest descent
+// scaled so that the largest joint moves by max_step / 4.
+class Bfgs final : public QuasiNewton {
+ public:
+  explicit Bfgs(const OptimizerOptions& o) : QuasiNewton(o, 0) {}
   OptimizerMethod method() const override { return OptimizerMethod::BFGS; }
   void reset_memory() override {
     Hinv_.resize(0, 0);
-    mu_ = options_.initial_damping;
+    reset_structured();
   }
   OptimizerStatus step(ReducedProblem& problem) override {
+    if (has_structure(problem)) return structured_step(problem);
     const Index n = theta_.size();
     if (Hinv_.size() == 0) {
-      // start from the inverse Gauss-Newton model, else steepest descent scaled so the largest
-      // joint moves by max_step / 4
-      const MatX H0 = gauss_newton_model(problem, mu_);
-      if (H0.size() > 0) {
-        Hinv_ = H0.ldlt().solve(MatX::Identity(n, n));
-        first_ = false;  // no Shanno rescaling: the model already has the right scale
-      } else {
-        const double gmax = g_.cwiseAbs().maxCoeff();
-        Hinv_ = MatX::Identity(n, n) * (gmax > 0 ? 0.25 * options_.max_step / gmax : 1.0);
-        first_ = true;
-      }
+      const double gmax = g_.cwiseAbs().maxCoeff();
+      Hinv_ = MatX::Identity(n, n) * (gmax > 0 ? 0.25 * options_.max_step / gmax : 1.0);
+      first_ = true;
       fresh_ = true;
     }
     const VecX theta_old = theta_, g_old = g_;
     const double f_old = f_;
     const OptimizerStatus ls = line_search(problem, -Hinv_ * g_);
     if (ls != OptimizerStatus::MAX_ITERATIONS) {
-      if (!fresh_) {  // retry once from a fresh model at this point
+      if (!fresh_) {  // retry once from a fresh matrix at this point
         reset_memory();
         return step(problem);
       }
       return ls;
     }
     fresh_ = false;
-    mu_ = adapt_damping(mu_, last_alpha_);
     const VecX s = theta_ - theta_old, y = g_ - g_old;
     const double sy = s.dot(y);
     if (last_alpha_ < 1.0 && !first_) {
-      // the model overshot (the objective bends faster than it predicts, as it does near a
-      // fold of the equilibrium): make a fresh Gauss-Newton model here instead of a secant update
-      Hinv_.resize(0, 0);
+      Hinv_.resize(0, 0);  // the matrix overshot: start again here
     } else if (sy > 1e-12 * s.norm() * y.norm()) {
       if (first_) Hinv_ = MatX::Identity(n, n) * (sy / y.squaredNorm());  // Shanno's scaling
       const double rho = 1.0 / sy;
@@ -194,46 +287,34 @@ class Bfgs final : public ThetaOptimizer {
 
  private:
   MatX Hinv_;
-  double mu_ = 1e-3;    // relative damping of the Gauss-Newton model
-  bool first_ = true;   // the matrix is still the identity guess (rescale it after one step)
-  bool fresh_ = false;  // no update since the matrix was made
+  bool first_ = true;  // the matrix is still the identity guess (rescale it after one step)
 };
 
-class Lbfgs final : public ThetaOptimizer {
+class Lbfgs final : public QuasiNewton {
  public:
-  explicit Lbfgs(const OptimizerOptions& o) : ThetaOptimizer(o) {}
+  explicit Lbfgs(const OptimizerOptions& o) : QuasiNewton(o, o.lbfgs_memory) {}
   OptimizerMethod method() const override { return OptimizerMethod::LBFGS; }
   void reset_memory() override {
     s_.clear();
     y_.clear();
-    have_model_ = false;
-    fresh_ = true;
-    mu_ = options_.initial_damping;
+    reset_structured();
   }
   OptimizerStatus step(ReducedProblem& problem) override {
-    if (!have_model_) {
-      // the initial matrix of the recursion: the Gauss-Newton model where the memory started
-      const MatX H0 = gauss_newton_model(problem, mu_);
-      model_ok_ = H0.size() > 0;
-      if (model_ok_) model_.compute(H0);
-      have_model_ = true;
-    }
+    if (has_structure(problem)) return structured_step(problem);
     VecX p;
-    if (s_.empty() && !model_ok_) {
+    if (s_.empty()) {
       const double gmax = g_.cwiseAbs().maxCoeff();
       p = -g_ * (gmax > 0 ? 0.25 * options_.max_step / gmax : 1.0);
     } else {
-      // two-loop recursion
+      // two-loop recursion from the scaled identity
       VecX q = g_;
       std::vector<double> a(s_.size());
       for (int i = static_cast<int>(s_.size()) - 1; i >= 0; --i) {
-        a[static_cast<size_t>(i)] = s_[static_cast<size_t>(i)].dot(q) / s_[static_cast<size_t>(i)].dot(y_[static_cast<size_t>(i)]);
-        q -= a[static_cast<size_t>(i)] * y_[static_cast<size_t>(i)];
+        const auto k = static_cast<size_t>(i);
+        a[k] = s_[k].dot(q) / s_[k].dot(y_[k]);
+        q -= a[k] * y_[k];
       }
-      if (model_ok_)
-        q = model_.solve(q);
-      else
-        q *= s_.back().dot(y_.back()) / y_.back().squaredNorm();
+      q *= s_.back().dot(y_.back()) / y_.back().squaredNorm();
       for (size_t i = 0; i < s_.size(); ++i) {
         const double b = y_[i].dot(q) / s_[i].dot(y_[i]);
         q += (a[i] - b) * s_[i];
@@ -244,22 +325,15 @@ class Lbfgs final : public ThetaOptimizer {
     const double f_old = f_;
     const OptimizerStatus ls = line_search(problem, p);
     if (ls != OptimizerStatus::MAX_ITERATIONS) {
-      if (!fresh_) {  // retry once from a fresh model at this point
+      if (!fresh_) {  // retry once with no memory at this point
         reset_memory();
         return step(problem);
       }
       return ls;
     }
     fresh_ = false;
-    mu_ = adapt_damping(mu_, last_alpha_);
     const VecX s = theta_ - theta_old, y = g_ - g_old;
-    if (last_alpha_ < 1.0 && model_ok_) {
-      // the model overshot (the objective bends faster than it predicts, as near a fold of the
-      // equilibrium): start again from a fresh Gauss-Newton model here
-      s_.clear();
-      y_.clear();
-      have_model_ = false;
-    } else if (s.dot(y) > 1e-12 * s.norm() * y.norm()) {
+    if (s.dot(y) > 1e-12 * s.norm() * y.norm()) {
       s_.push_back(s);
       y_.push_back(y);
       if (static_cast<int>(s_.size()) > options_.lbfgs_memory) {
@@ -272,10 +346,6 @@ class Lbfgs final : public ThetaOptimizer {
 
  private:
   std::deque<VecX> s_, y_;
-  Eigen::LDLT<MatX> model_;
-  double mu_ = 1e-3;  // relative damping of the Gauss-Newton model
-  bool have_model_ = false, model_ok_ = false;
-  bool fresh_ = true;  // the model was made at this point and nothing was learnt since
 };
 
 // Levenberg-Marquardt on the least-squares terms (J from the sensitivity dx/dtheta), with the

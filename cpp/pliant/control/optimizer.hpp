@@ -1,8 +1,10 @@
 #pragma once
 /// @file
 /// Optimizers over the joint angles: in-house BFGS and L-BFGS with a projected backtracking line
-/// search (the paper's quasi-Newton), Levenberg-Marquardt on the sensitivity Jacobian, and
-/// Ipopt (see ipopt_optimizer.hpp). All return an OptimizationResult.
+/// search (the paper's quasi-Newton; on objectives with least-squares terms on a structured
+/// model, the Gauss-Newton matrix at each iterate plus a secant model of the rest, see
+/// optimizer.cpp), Levenberg-Marquardt on the sensitivity Jacobian, and Ipopt (see
+/// ipopt_optimizer.hpp). All return an OptimizationResult.
 
 #include <pliant/control/reduced_problem.hpp>
 
@@ -30,10 +32,12 @@ struct OptimizerOptions {
   /// default bar's Fig. 5 takes 0.2 s). Infinity disables. Step-by-step use (the controller) has none.
   double time_limit = 120.0;
   double max_step = 0.2;                ///< largest joint change of one iteration (rad)
-  int lbfgs_memory = 8;
+  int lbfgs_memory = 8;                 ///< steps L-BFGS learns its model from
   int max_line_search_steps = 20;
   double armijo = 1e-4;
-  double initial_damping = 1e-3;        ///< Levenberg-Marquardt mu, relative to the mean diagonal of J^T J
+  /// Levenberg-Marquardt mu (and the quasi-Newton methods' damping of their Gauss-Newton part),
+  /// relative to the mean diagonal of J^T J
+  double initial_damping = 1e-3;
   bool is_valid(std::string* why) const;
 };
 

@@ -58,14 +58,14 @@ TEST_P(EachOptimizer, ReachesReachableTargets) {
   EXPECT_LT((r.theta - kTrue).cwiseAbs().maxCoeff(), 1e-3) << r.theta.transpose();
 }
 
-// Iterations to the 1e-6 m error tolerance when pinned: one more is allowed for Levenberg-Marquardt
-// and Ipopt; the quasi-Newton methods (being reworked) get half as many again.
+// Iterations to the 1e-6 m error tolerance when pinned: one more is allowed (the quasi-Newton
+// methods took 6 before their structured model, and Levenberg-Marquardt's 3 since).
 TEST(Optimizers, IterationCountsStayWhereTheyWere) {
   const struct {
     OptimizerMethod method;
     int pinned, allowed;
   } cases[] = {{OptimizerMethod::GAUSS_NEWTON, 3, 4}, {OptimizerMethod::IPOPT, 4, 5},
-               {OptimizerMethod::BFGS, 6, 9}, {OptimizerMethod::LBFGS, 6, 9}};
+               {OptimizerMethod::BFGS, 3, 4}, {OptimizerMethod::LBFGS, 3, 4}};
   for (const auto& c : cases) {
     const OptimizationResult r = run(c.method);
     EXPECT_EQ(r.status, OptimizerStatus::CONVERGED) << r.brief_report();
