@@ -658,7 +658,8 @@ void bind_control(nb::module_& m) {
       .def("set_centerline", &InteractiveController::set_centerline, "curve"_a)
       .def("state", &InteractiveController::state, nb::call_guard<nb::gil_scoped_release>())
       .def("history", &InteractiveController::history, nb::call_guard<nb::gil_scoped_release>())
-      .def("restore", &InteractiveController::restore, "theta"_a, "x"_a, "nodes"_a, "targets"_a, "centerline"_a)
+      .def("restore", &InteractiveController::restore, "theta"_a, "x"_a, "nodes"_a, "targets"_a, "centerline"_a,
+           "settled"_a = false)
       .def("set_parameters", &InteractiveController::set_parameters, "parameters"_a, "observed_theta"_a = VecX(),
            "observed_x"_a = VecX(),
            "Stage new model parameters (applied between iterations: the object re-solved at the published\n"

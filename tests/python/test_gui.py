@@ -230,6 +230,34 @@ def test_session_undo_and_redo_restore_the_state(session):
     assert not session.can_redo
 
 
+def test_session_undo_of_a_settled_state_shows_it_as_it_was(session):
+    # a centre-line the bar cannot take (best reachable at a joint limit's barrier, where the
+    # optimizer stops by its stall rule): undo and redo come back to the very state that was
+    # seen, not to a state the optimizer crept on to from it (2.8 mm away before)
+    session.set_mode("centerline")
+
+    def drag_point(index, offset):
+        start = session.control_points[index]
+        session.begin_edit()
+        for k in range(1, 7):
+            session.move_control_point(index, start + np.asarray(offset) * k / 6)
+
+    drag_point(3, [0.0, 0.0, 0.04])
+    assert wait_for(lambda: session.settled, 30)
+    a = session.state()
+    drag_point(5, [0.0, 0.0, -0.03])
+    assert wait_for(lambda: session.settled, 30)
+    b = session.state()
+    assert np.max(np.abs(b.x - a.x)) > 1e-3
+    for step, seen in ((session.undo, a), (session.redo, b)):
+        assert step()
+        assert wait_for(lambda: session.settled, 30)
+        back = session.state()
+        assert back.status_text == seen.status_text
+        assert np.max(np.abs(back.x - seen.x)) < 1e-4, np.max(np.abs(back.x - seen.x))
+        assert abs(back.error - seen.error) < 1e-5
+
+
 def test_session_optimizer_switch_keeps_the_targets(session):
     node = int(session.surface.nodes[len(session.surface.nodes) // 3])
     p = session.node_position(node) + [0.0, 0.01, 0.0]

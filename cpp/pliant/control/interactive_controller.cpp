@@ -191,7 +191,7 @@ void InteractiveController::set_centerline(ConstRef<MatX3> curve) {
 }
 
 void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes,
-                                    ConstRef<MatX3> targets, ConstRef<MatX3> centerline) {
+                                    ConstRef<MatX3> targets, ConstRef<MatX3> centerline, bool settled) {
   const RobotModel& robot = scene_->robot();
   PLIANT_CHECK_SIZE(theta.size(), robot.nq(), "InteractiveController.restore: size of theta");
   PLIANT_CHECK_SIZE(x.size(), 3 * scene_->mesh().num_nodes(), "InteractiveController.restore: size of x");
@@ -215,7 +215,7 @@ void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, Cons
     staged_centerline_set_ = true;
     staged_centerline_ = centerline;
   }
-  staged_restore_ = Restore{theta, x};
+  staged_restore_ = Restore{theta, x, settled};
   ++staged_version_;
   wake_cv_.notify_all();
 }
@@ -589,6 +589,7 @@ void InteractiveController::run() {
     bool started = false;
     bool done = false;       // the optimizer found nothing more to improve for these targets
     bool parked = false;     // restoring a state: the optimizer waits for the path to get there
+    bool restored_settled = false;  // and that state was one the controller had settled in
     bool checked = false;    // the branch check of the current arrival was made
     long iterations = 0, interrupted = 0, snaps = 0, path_failures = 0, retraced = 0, unplanned = 0;
     long parameter_updates = 0;
@@ -719,6 +720,7 @@ void InteractiveController::run() {
           problem.reset_bounds();
           started = opt->start(problem, restore->theta);
           parked = true;
+          restored_settled = restore->settled;
         } else {
           parked = false;
           bound_to_path();
@@ -801,7 +803,8 @@ void InteractiveController::run() {
         // the optimizer's equilibrium at these joints came from its own iterates, the published
         // one from the path: the real object is on the path's
         const double gap = max_node_distance(path_scene_->positions(), scene_->positions());
-        if (gap > options_.snap_tolerance) {
+        const bool snapped = gap > options_.snap_tolerance;
+        if (snapped) {
           note_snap(gap);
           sync_to_path();
           const double error = objective_.mean_target_error(path_scene_->positions());
@@ -812,7 +815,9 @@ void InteractiveController::run() {
         }
         if (parked) {
           parked = false;
-          done = false;  // let the optimizer confirm (or improve) the restored state
+          // a state the controller had settled in is shown as it was; any other, or one the
+          // object did not come back to, the optimizer confirms (or improves)
+          done = restored_settled && !snapped;
           stall.clear();
         }
       }

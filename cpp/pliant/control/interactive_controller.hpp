@@ -196,9 +196,13 @@ class InteractiveController {
   /// motion, so the object ends where the plan said. A real object near a bifurcation can still
   /// end elsewhere: its other equilibrium is then reported as a snap-through and the optimizer
   /// goes on from the real state. A new edit or restore during planning abandons the plan.
+  /// `settled`: the state was one the controller had settled in (converged or best reachable);
+  /// once there it settles again without optimizing, so the object is as the user saw it (an
+  /// optimizer stopped by the stall rule would otherwise creep on from it). Otherwise the
+  /// optimizer goes on from it on its targets.
   /// @throws std::invalid_argument for bad sizes, a theta outside the limits or an x not admissible.
   void restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes, ConstRef<MatX3> targets,
-               ConstRef<MatX3> centerline);
+               ConstRef<MatX3> centerline, bool settled = false);
 
   /// Change the scene's model parameters (material, grip stiffness, grip offsets: e.g. fitted to
   /// observations of the real object while the controller runs, pliant.calibrate.ClosedLoop).
@@ -249,6 +253,7 @@ class InteractiveController {
  private:
   struct Restore {
     VecX theta, x;
+    bool settled = false;  // a state the controller had settled in (restore)
   };
   void run();
   // thread side: staged targets into the objective; staged parameters handed out

@@ -52,6 +52,7 @@ class Edit:
     control_points: np.ndarray | None
     theta: np.ndarray
     x: np.ndarray
+    settled: bool = False  #: the controller had settled there: undo shows it as it was
 
 
 @dataclass
@@ -302,10 +303,11 @@ class ShapingSession:
 
     # --- editing ------------------------------------------------------------------------------
     def _snapshot(self) -> Edit:
+        settled = self._ctl.settled  # before the state: a state read after it is the settled one
         st = self._ctl.state
         return Edit(self._mode, {k: v.copy() for k, v in self._targets.items()},
                     None if self._control_points is None else self._control_points.copy(),
-                    np.array(st.theta, dtype=np.float64), np.array(st.x, dtype=np.float64))
+                    np.array(st.theta, dtype=np.float64), np.array(st.x, dtype=np.float64), settled)
 
     def _checkpoint(self) -> None:
         self._undo.append(self._snapshot())
@@ -442,7 +444,8 @@ class ShapingSession:
             self._mode, self._targets, self._control_points = e.mode, e.targets, e.control_points
             self._drag_base = None
             curve = self._active_curve() if self.has_centerline else None
-            self._ctl.restore(e.theta, e.x, self._targets, curve if curve is not None and len(curve) else None)
+            self._ctl.restore(e.theta, e.x, self._targets, curve if curve is not None and len(curve) else None,
+                              settled=e.settled)
             self._changed()
             return True
 
