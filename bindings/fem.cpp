@@ -223,8 +223,8 @@ void bind_fem(nb::module_& m) {
       .def_rw("krylov_tolerance", &StaticsOptions::krylov_tolerance,
               "Those steps solve the Newton system to this fraction of the force (inexact Newton).")
       .def_rw("keep_factorization", &StaticsOptions::keep_factorization,
-              "Keep the exact factorization at the last converged solution (a second factor's memory), so a\n"
-              "return to exactly that state costs no factorization.")
+              "Keep the exact factorizations at the two latest states where one was made (a second factor's\n"
+              "memory), so a return to exactly one of them costs no factorization.")
       .def_rw("linear_solver", &StaticsOptions::linear_solver,
               "'cholmod', 'cholmod_supernodal', 'cholmod_simplicial' or 'eigen'.");
 

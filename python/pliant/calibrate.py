@@ -605,6 +605,9 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
     r = residuals()
     cost = 0.5 * r @ r
     J = jacobian(u)
+    # the equilibria at u, kept as they were: re-solving at u after rejected trials starts from
+    # the last trial's state, which may be on another branch
+    at_u_x = [np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores]
     damping, iterations, converged, message = 1e-3, 0, False, "iteration limit reached"
     at_u = True  # the pose scenes hold the state at u
     history = [cost]
@@ -641,6 +644,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
         at_u = True
         decrease = cost - cost_trial
         u, r, cost = trial, r_trial, cost_trial
+        at_u_x = [np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores]
         J = jacobian(u)
         history.append(cost)
         damping = max(damping / 3.0, 1e-12)
@@ -674,7 +678,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
         sigma=float(math.sqrt(sigma2)) if dof > 0 else float("nan"), iterations=iterations,
         statics_solves=sum(c.statics_solves for c in cores) - solves0, converged=converged, message=message,
         unidentifiable=unidentifiable, wall_time=time.perf_counter() - t_wall, cpu_time=time.process_time() - t_cpu,
-        cost_history=history, equilibria=[np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores])
+        cost_history=history, equilibria=at_u_x)
 
 
 def _unidentifiable(J: np.ndarray, names: list) -> list:
@@ -734,7 +738,8 @@ class ClosedLoop:
             result = loop.observe(theta_measured, markers, positions)   # a CalibrationResult
 
     ``controller`` is a :class:`pliant.control.Controller` or a :class:`pliant.gui.ShapingSession`
-    (anything with ``set_parameters``, ``published_twin`` and ``state``). The fits run on scenes
+    (anything with ``set_parameters(parameters, observed=(theta, x))``, ``published_twin`` and
+    ``state``). The fits run on scenes
     of their own (twins of the published state), in the calling thread, while the controller goes
     on. Each pose starts from the equilibrium the model had there when observed (the published x,
     when the observed joints are within ``match`` rad of the published ones, or ``x`` if given;

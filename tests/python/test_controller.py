@@ -289,3 +289,19 @@ def test_bad_curves_are_refused_and_change_nothing(scene):
         after = ctl.state
     assert after.target_version == before.target_version  # nothing was staged
     np.testing.assert_allclose(after.theta, before.theta)
+
+
+def test_an_edit_staged_with_a_settled_restore_is_optimized_for(scene):
+    # undo of a settled state, then at once a new target: if the thread takes both together it
+    # must optimize for the target, not show the restored state as settled on it (staged before
+    # start(), the thread takes them together for sure)
+    node = scene.nearest_node(scene.positions.mean(axis=0))
+    theta, x = scene.theta.copy(), scene.positions.copy()
+    goal = scene.positions[node] + [0.0, 0.0, 0.02]
+    ctl = control.Controller(scene)
+    ctl.restore(theta, x, {}, settled=True)
+    ctl.set_target(node, goal)
+    with ctl:
+        assert ctl.wait_settled(30.0)
+        st = ctl.state
+        assert st.status_text == "converged" and st.error < 5e-4, (st.status_text, st.error)

@@ -258,6 +258,37 @@ def test_session_undo_of_a_settled_state_shows_it_as_it_was(session):
         assert abs(back.error - seen.error) < 1e-5
 
 
+def test_session_undo_states_from_before_a_model_update_are_confirmed(session):
+    # a state settled under the old model is not shown as settled under the new one: the
+    # optimizer confirms it (the correction would otherwise be lost on undo)
+    calls = []
+    restore = session._ctl.restore
+
+    def recording(*args, **kwargs):
+        calls.append(kwargs.get("settled"))
+        return restore(*args, **kwargs)
+
+    session._ctl.restore = recording
+    node = int(session.surface.nodes[len(session.surface.nodes) // 2])
+    session.add_target(node, session.node_position(node) + [0.0, 0.0, 0.01])
+    assert wait_for(lambda: session.settled, 30)
+    session.begin_edit()  # a drag: the state before it is the undo state
+    session.move_target(node, session.targets[node] + [0.0, 0.0, 0.01])
+    assert wait_for(lambda: session.settled, 30)
+    assert session.undo() and calls == [True]  # settled there, the same model
+    assert wait_for(lambda: session.settled, 30)
+    assert session.redo()
+    assert wait_for(lambda: session.settled, 30)
+    parameters = session.scene.core.parameters
+    material = parameters.material
+    material.youngs_modulus *= 0.8
+    parameters.material = material
+    session.set_parameters(parameters)
+    assert wait_for(lambda: session.state().parameters_version == 1, 30)
+    assert session.undo() and calls[-1] is False
+    assert wait_for(lambda: session.settled, 30)
+
+
 def test_session_optimizer_switch_keeps_the_targets(session):
     node = int(session.surface.nodes[len(session.surface.nodes) // 3])
     p = session.node_position(node) + [0.0, 0.01, 0.0]

@@ -49,8 +49,9 @@ void require(bool ok, const char* what) {
 // Spacing (rad, largest joint) of the points of a retraced route: close enough to follow the
 // path taken, far enough apart that the robot passes them without braking for each.
 constexpr double kRouteSpacing = 0.1;
-// arrivals with the optimizer's equilibrium on another branch than the path's, none bringing the
-// object closer, before the controller settles on the path's branch (see ActiveConstraint::BRANCH)
+// arrivals with the optimizer's equilibrium on another branch than the path's, the last bringing
+// the object no closer (1 %) than the best before it, before the controller settles on the path's
+// branch (see ActiveConstraint::BRANCH)
 constexpr int kBranchRetries = 3;
 
 }  // namespace
@@ -149,8 +150,7 @@ void InteractiveController::set_target(Index node, const Vec3& target) {
   if (!target.allFinite()) throw_invalid("InteractiveController.set_target: the target of node ", node, " is not finite");
   std::lock_guard<std::mutex> lock(staged_mutex_);
   staged_targets_[node] = target;
-  ++staged_version_;
-  wake_cv_.notify_all();
+  staged_edit();
 }
 
 void InteractiveController::set_targets(ConstRef<VecXi> nodes, ConstRef<MatX3> targets) {
@@ -158,23 +158,20 @@ void InteractiveController::set_targets(ConstRef<VecXi> nodes, ConstRef<MatX3> t
   std::lock_guard<std::mutex> lock(staged_mutex_);
   staged_targets_.clear();
   for (Index k = 0; k < nodes.size(); ++k) staged_targets_[nodes[k]] = targets.row(k).transpose();
-  ++staged_version_;
-  wake_cv_.notify_all();
+  staged_edit();
 }
 
 bool InteractiveController::remove_target(Index node) {
   std::lock_guard<std::mutex> lock(staged_mutex_);
   const bool had = staged_targets_.erase(node) > 0;
-  if (had) ++staged_version_;
-  wake_cv_.notify_all();
+  if (had) staged_edit();
   return had;
 }
 
 void InteractiveController::clear_targets() {
   std::lock_guard<std::mutex> lock(staged_mutex_);
   staged_targets_.clear();
-  ++staged_version_;
-  wake_cv_.notify_all();
+  staged_edit();
 }
 
 void InteractiveController::set_centerline(ConstRef<MatX3> curve) {
@@ -186,8 +183,7 @@ void InteractiveController::set_centerline(ConstRef<MatX3> curve) {
   }
   staged_centerline_set_ = true;
   staged_centerline_ = curve;
-  ++staged_version_;
-  wake_cv_.notify_all();
+  staged_edit();
 }
 
 void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes,
@@ -235,7 +231,14 @@ void InteractiveController::set_parameters(const SceneParameters& parameters, co
   staged_observed_.reset();
   if (observed) staged_observed_ = Restore{observed_theta, observed_x};
   ++staged_parameters_version_;
-  ++staged_version_;  // a change like an edit: a long step gives way to it, and it wakes the thread
+  staged_edit();  // a change like an edit: a long step gives way to it, and it wakes the thread
+}
+
+void InteractiveController::staged_edit() {
+  // a restore staged before it and not yet applied is no longer of a state the controller had
+  // settled in for what is now asked: the optimizer confirms it
+  if (staged_restore_) staged_restore_->settled = false;
+  ++staged_version_;
   wake_cv_.notify_all();
 }
 

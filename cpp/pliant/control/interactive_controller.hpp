@@ -256,6 +256,8 @@ class InteractiveController {
     bool settled = false;  // a state the controller had settled in (restore)
   };
   void run();
+  // after staging an edit (under staged_mutex_): mark it for the thread, and wake it
+  void staged_edit();
   // thread side: staged targets into the objective; staged parameters handed out
   bool apply_pending(std::optional<Restore>& restore, std::optional<SceneParameters>& parameters,
                      std::optional<Restore>& observed);

@@ -62,9 +62,10 @@ struct StaticsOptions {
   /// reasonable value to turn them on.
   int krylov_iterations = 0;
   double krylov_tolerance = 1e-3;
-  /// Keep the exact factorizations at the two latest states where one was made (converged
-  /// solutions, factorize_exact_hessian) in two factors, a new factorization overwriting the
-  /// older, and take one back on a return to exactly its state (set_positions there: an
+  /// Keep the exact factorizations at two states where one was made (converged solutions,
+  /// factorize_exact_hessian) in two factors: a new factorization goes into the factor not in
+  /// use, so the one in use (the state the solve started from, when it was kept) survives; take
+  /// one back on a return to exactly its state (set_positions there: an
   /// optimizer's rejected trial point, a failed solve, ShapeScene::set_state), which then costs
   /// no factorization and still allows the first-order start. Memory: a second factor, nnz(L)
   /// doubles as CHOLMOD reports it (0.6 MB on the default bar of 1458 tets, 10 MB at 11664 tets,

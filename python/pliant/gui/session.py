@@ -53,6 +53,7 @@ class Edit:
     theta: np.ndarray
     x: np.ndarray
     settled: bool = False  #: the controller had settled there: undo shows it as it was
+    parameters_version: int = 0  #: the model it was settled under (parameter updates applied)
 
 
 @dataclass
@@ -307,7 +308,8 @@ class ShapingSession:
         st = self._ctl.state
         return Edit(self._mode, {k: v.copy() for k, v in self._targets.items()},
                     None if self._control_points is None else self._control_points.copy(),
-                    np.array(st.theta, dtype=np.float64), np.array(st.x, dtype=np.float64), settled)
+                    np.array(st.theta, dtype=np.float64), np.array(st.x, dtype=np.float64), settled,
+                    int(st.parameters_version))
 
     def _checkpoint(self) -> None:
         self._undo.append(self._snapshot())
@@ -444,8 +446,10 @@ class ShapingSession:
             self._mode, self._targets, self._control_points = e.mode, e.targets, e.control_points
             self._drag_base = None
             curve = self._active_curve() if self.has_centerline else None
+            # settled under another model (a ClosedLoop update since): the optimizer confirms it
+            settled = e.settled and e.parameters_version == self._ctl.state.parameters_version
             self._ctl.restore(e.theta, e.x, self._targets, curve if curve is not None and len(curve) else None,
-                              settled=e.settled)
+                              settled=settled)
             self._changed()
             return True
 
