@@ -607,7 +607,10 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
     J = jacobian(u)
     # the equilibria at u, kept as they were: re-solving at u after rejected trials starts from
     # the last trial's state, which may be on another branch
-    at_u_x = [np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores]
+    def pose_states():
+        return [np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores]
+
+    at_u_x = pose_states()
     damping, iterations, converged, message = 1e-3, 0, False, "iteration limit reached"
     at_u = True  # the pose scenes hold the state at u
     history = [cost]
@@ -644,7 +647,7 @@ def calibrate(scene, observations: Observations, fit=("E",), bounds: dict | None
         at_u = True
         decrease = cost - cost_trial
         u, r, cost = trial, r_trial, cost_trial
-        at_u_x = [np.array(c.positions, dtype=np.float64).reshape(-1) for c in cores]
+        at_u_x = pose_states()
         J = jacobian(u)
         history.append(cost)
         damping = max(damping / 3.0, 1e-12)

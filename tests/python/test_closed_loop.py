@@ -55,19 +55,26 @@ def measure(real, markers):
     return np.array([m.position(x) for m in markers])
 
 
+def closed_loop_case(offset, real_e=REAL_E):
+    """The model (50 kPa), a "real" twin of softer foam (the same robot and grips), the bar's
+    top-middle node and its target moved by `offset` (m), 20 markers, a controller on the model
+    and a ClosedLoop fitting E on it."""
+    model = scenes.yumi_bar()
+    real = model.core.twin()
+    assert real.set_parameters(softer(model.core.parameters, real_e)).converged
+    node = top_middle_node(model)
+    target = model.positions[node] + np.asarray(offset, dtype=np.float64)
+    markers = calibrate.surface_markers(model.mesh, 20, seed=1)
+    ctl = control.Controller(model)
+    return model, real, node, target, markers, ctl, calibrate.ClosedLoop(ctl, fit=("E",))
+
+
 def test_observations_of_the_real_object_correct_the_model_and_the_real_object_meets_the_target():
     # the middle of the bar moved sideways: a lift would press the bar between the grippers, where
     # it can bow up or down, and which way the softer real bar goes depends on the path the
     # controller took (see the next test)
     real_e = 15e3
-    model = scenes.yumi_bar()
-    real = model.core.twin()  # the "real" bar: the same robot and grips, a softer foam
-    assert real.set_parameters(softer(model.core.parameters, real_e)).converged
-    node = top_middle_node(model)
-    target = model.positions[node] + np.array([0.0, 0.04, 0.0])
-    markers = calibrate.surface_markers(model.mesh, 20, seed=1)
-    ctl = control.Controller(model)
-    loop = calibrate.ClosedLoop(ctl, fit=("E",))
+    model, real, node, target, markers, ctl, loop = closed_loop_case([0.0, 0.04, 0.0], real_e)
     with ctl:
         ctl.set_target(node, target)
         before = track(real, ctl)  # the real bar moved along with the robot
@@ -106,14 +113,7 @@ def test_the_model_takes_the_branch_the_real_object_was_observed_on():
     # along the same joint path) may bow down instead, 25 mm lower. The fit reproduces the
     # markers on the real bar's branch, and the controller takes that equilibrium with the
     # parameters: the model then agrees with the real bar, whichever branch that is on
-    model = scenes.yumi_bar()
-    real = model.core.twin()
-    assert real.set_parameters(softer(model.core.parameters)).converged
-    node = top_middle_node(model)
-    target = model.positions[node] + np.array([0.0, 0.0, 0.03])
-    markers = calibrate.surface_markers(model.mesh, 20, seed=1)
-    ctl = control.Controller(model)
-    loop = calibrate.ClosedLoop(ctl, fit=("E",))
+    model, real, node, target, markers, ctl, loop = closed_loop_case([0.0, 0.0, 0.03])
     with ctl:
         ctl.set_target(node, target)
         before = track(real, ctl)

@@ -63,16 +63,12 @@ void StaticsSolver::set_options(const StaticsOptions& options) {
   if (!options.is_valid(&why)) throw_invalid("StaticsOptions: ", why);
   if (!linear_ || linear_->name() != options.linear_solver) {
     linear_ = make_linear_solver(options.linear_solver);
-    spare_.reset();
-    kept_ = spare_kept_ = Kept{};
+    forget_kept();
     analyzed_version_ = -1;
     factor_current_ = false;
     chord_basis_ = false;
   }
-  if (!options.keep_factorization) {
-    kept_ = spare_kept_ = Kept{};
-    spare_.reset();
-  }
+  if (!options.keep_factorization) forget_kept();
   options_ = options;
 }
 
@@ -100,6 +96,11 @@ void StaticsSolver::moved() {
   chord_basis_ = true;
 }
 
+void StaticsSolver::forget_kept() {
+  kept_ = spare_kept_ = Kept{};
+  spare_.reset();
+}
+
 void StaticsSolver::keep_factorization() {
   if (!options_.keep_factorization) return;
   kept_.valid = true;
@@ -124,7 +125,7 @@ void StaticsSolver::set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> posit
   fixed_version_ = -1;
   factor_current_ = false;
   chord_basis_ = false;  // the fixed rows of the held matrix changed
-  kept_ = spare_kept_ = Kept{};
+  forget_kept();
 }
 
 void StaticsSolver::clear_fixed_nodes() { set_fixed_nodes(VecXi(0), MatX3(0, 3)); }
@@ -136,8 +137,7 @@ void StaticsSolver::ensure_pattern() {
     analyzed_version_ = problem_->pattern_version();
     factor_current_ = false;
     chord_basis_ = false;
-    spare_.reset();
-    kept_ = spare_kept_ = Kept{};
+    forget_kept();
     fixed_version_ = -1;
     diag_idx_.clear();
     for (int c = 0; c < H.matrix().cols(); ++c) diag_idx_.push_back(H.value_index(c, c));

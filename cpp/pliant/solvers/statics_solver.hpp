@@ -179,6 +179,8 @@ class StaticsSolver {
   bool factorize_assembled();  // the assembled matrix, counted; never over a kept factorization
   // keep the exact factorization linear_ holds at x_ (StaticsOptions::keep_factorization)
   void keep_factorization();
+  // nothing kept any more, and no second factor (its analysis or rows may be stale)
+  void forget_kept();
   // x_ moved: the factorization is no longer at x_, unless one kept is x_'s
   void moved();
   /// d ~ -H(x)^-1 g by conjugate gradients preconditioned with the held factorization, H(x)
