@@ -222,6 +222,9 @@ void bind_fem(nb::module_& m) {
               "earlier state's exact Hessian, before the solve falls back to factorizing (0 disables).")
       .def_rw("krylov_tolerance", &StaticsOptions::krylov_tolerance,
               "Those steps solve the Newton system to this fraction of the force (inexact Newton).")
+      .def_rw("krylov_min_cost", &StaticsOptions::krylov_min_cost,
+              "They are taken only where one factorization costs at least this many back-substitutions\n"
+              "(StaticsSolver.factorization_cost; default 40: meshes of about 10k tets and more). 0: at any size.")
       .def_rw("keep_factorization", &StaticsOptions::keep_factorization,
               "Keep the exact factorizations at the two latest states where one was made (a second factor's\n"
               "memory), so a return to exactly one of them costs no factorization.")
@@ -274,6 +277,8 @@ void bind_fem(nb::module_& m) {
       .def_prop_ro("fixed_nodes", &StaticsSolver::fixed_nodes)
       .def_prop_rw("options", &StaticsSolver::options, &StaticsSolver::set_options)
       .def_prop_ro("linear_solver", [](const StaticsSolver& s) { return s.linear_solver().describe(); })
+      .def_prop_ro("factorization_cost", [](const StaticsSolver& s) { return s.linear_solver().factorization_cost(); },
+                   "What one factorization costs in back-substitutions (flops over 4 nnz(L)); 0 while not known.")
       .def("has_exact_factorization", &StaticsSolver::has_exact_factorization)
       .def("factorize_exact_hessian", &StaticsSolver::factorize_exact_hessian,
            nb::call_guard<nb::gil_scoped_release>())

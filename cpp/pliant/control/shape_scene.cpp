@@ -218,13 +218,15 @@ PathStepSummary ShapeScene::follow(ConstRef<VecX> theta, double max_piece) {
   if (!(max_piece > 0.0)) throw_invalid("ShapeScene.follow: max_piece must be positive, got ", max_piece);
   if (!solved_) throw std::logic_error("ShapeScene.follow: solve the scene first");
   ensure_built();
-  // each piece starts next to the last equilibrium: chord steps with its factorization pay here
+  // each piece starts next to the last equilibrium: chord steps with its factorization pay here,
+  // and not preconditioned steps, which along a path through buckling can land on another branch
   struct ChordSteps {
     StaticsSolver& solver;
     StaticsOptions saved;
     explicit ChordSteps(StaticsSolver& s) : solver(s), saved(s.options()) {
       StaticsOptions o = saved;
       if (o.chord_steps == 0) o.chord_steps = kFollowChordSteps;
+      o.krylov_iterations = 0;
       solver.set_options(o);
     }
     ~ChordSteps() { solver.set_options(saved); }

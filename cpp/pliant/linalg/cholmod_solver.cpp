@@ -196,6 +196,10 @@ std::unique_ptr<LinearSolver> CholmodSolver::twin(const SparseMatrix& upper) con
   return t;
 }
 
+double CholmodSolver::factorization_cost() const {
+  return factor_ != nullptr && common_.lnz > 0 ? common_.fl / (4.0 * common_.lnz) : 0.0;
+}
+
 std::string CholmodSolver::describe() const {
   std::ostringstream s;
   s << "CHOLMOD " << (factor_ != nullptr && factor_->is_super ? "supernodal" : "simplicial") << " LL'";

@@ -20,6 +20,8 @@ class CholmodSolver final : public LinearSolver {
   MatX solve(ConstRef<MatX> rhs) const override;
   bool has_factorization() const override { return ok_; }
   std::string describe() const override;
+  /// CHOLMOD's flop count of the analysis over 4 nnz(L).
+  double factorization_cost() const override;
   /// A copy of the analysed factor (cholmod_copy_factor): the same ordering and supernodes.
   std::unique_ptr<LinearSolver> twin(const SparseMatrix& upper) const override;
   /// BLAS threads the numeric factorization runs on: one, PLIANT_BLAS_THREADS=N for N, or with

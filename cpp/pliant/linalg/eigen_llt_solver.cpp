@@ -7,11 +7,21 @@ namespace pliant {
 void EigenLltSolver::analyze_pattern(const SparseMatrix& upper) {
   llt_.analyzePattern(upper);
   ok_ = false;
+  cost_ = 0.0;
 }
 
 bool EigenLltSolver::factorize(const SparseMatrix& upper) {
   llt_.factorize(upper);
   ok_ = (llt_.info() == Eigen::Success);
+  if (ok_ && cost_ == 0.0) {
+    const auto& L = llt_.matrixL().nestedExpression();
+    double flops = 0.0;
+    for (Index j = 0; j < L.outerSize(); ++j) {
+      const double c = L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j];
+      flops += c * c;
+    }
+    if (L.nonZeros() > 0) cost_ = flops / (4.0 * static_cast<double>(L.nonZeros()));
+  }
   return ok_;
 }
 

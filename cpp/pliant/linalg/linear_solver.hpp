@@ -27,6 +27,12 @@ class LinearSolver {
   virtual MatX solve(ConstRef<MatX> rhs) const = 0;
   /// Whether a successful factorization is held.
   virtual bool has_factorization() const = 0;
+  /// What one numeric factorization costs in solves with one right-hand side: its flops over a
+  /// solve's 4 nnz(L), from the analysis (CHOLMOD) or the first factorization (Eigen); 0 while
+  /// not known. It grows with the mesh (16 on the default bar of 1458 tets, 52 at 11664, 190
+  /// at 93312): what decides whether iterative steps preconditioned with an earlier
+  /// factorization pay (StaticsOptions::krylov_min_cost).
+  virtual double factorization_cost() const = 0;
   /// Short description of the factorization (method, fill-in), for reports.
   virtual std::string describe() const = 0;
   /// A second solver of the same kind, with this one's analysis of the pattern of `upper`, so

@@ -39,6 +39,8 @@ bool StaticsOptions::is_valid(std::string* why) const {
   if (chord_steps < 0) return fail("chord_steps must be >= 0 (0 disables)");
   if (!(chord_contraction > 0.0 && chord_contraction < 1.0)) return fail("chord_contraction must lie in (0, 1)");
   if (krylov_iterations < 0) return fail("krylov_iterations must be >= 0 (0 disables)");
+  if (!(krylov_min_cost >= 0.0) || std::isnan(krylov_min_cost))
+    return fail("krylov_min_cost must be >= 0 (a cost in back-substitutions)");
   if (!(krylov_tolerance > 0.0 && krylov_tolerance < 1.0)) return fail("krylov_tolerance must lie in (0, 1)");
   return true;
 }
@@ -267,7 +269,8 @@ StaticsSummary StaticsSolver::solve() {
   // steps, else chord steps
   const bool basis = !reuse && chord_basis_ && chord_revision_ == problem_->hessian_revision() &&
                      analyzed_version_ == problem_->pattern_version();
-  bool krylov = basis && options_.krylov_iterations > 0;
+  bool krylov = basis && options_.krylov_iterations > 0 &&
+                linear_->factorization_cost() >= options_.krylov_min_cost;
   bool chord = basis && !krylov && options_.chord_steps > 0;
 
   VecX x = x_;
@@ -299,8 +302,9 @@ StaticsSummary StaticsSolver::solve() {
       chord = false;
     const bool chord_step = chord && s.residual > s.tolerance;
     const bool krylov_step = krylov && s.residual > s.tolerance;
-    // converged after a step, with the factorization at the solution left to whoever needs it
-    const bool deferred = defer_final_ && it > 0 && s.residual <= s.tolerance;
+    // converged (after a step, or at a start away from the held factorization), with the
+    // factorization at the solution left to whoever needs it
+    const bool deferred = defer_final_ && !(it == 0 && reuse) && s.residual <= s.tolerance;
     if (chord_step || krylov_step) {
       factor_exact_ = false;  // what is held is not the Hessian at x
     } else if (!(it == 0 && reuse) && !((chord || krylov) && s.residual <= s.tolerance) && !deferred) {

@@ -55,13 +55,18 @@ struct StaticsOptions {
   /// Newton). A step that meets negative curvature, needs more than krylov_iterations, or finds
   /// no descent in the line search falls back to factorizing for the rest of the solve; a
   /// converged solve then factorizes once at the solution (its stability, and the factorization
-  /// the sensitivity needs). 0 turns them off; they are tried before chord steps. Off by
-  /// default: they cut the factorizations of an optimizer's short trial moves (Fig. 5 on the
-  /// default bar, Gauss-Newton: 4.0 -> 1.6 per iteration, 17 % less CPU time) but cost on long
-  /// ones (Fig. 4, the frame: 20 % more), where each step needs many iterations; 30 is a
-  /// reasonable value to turn them on.
-  int krylov_iterations = 0;
+  /// the sensitivity needs): one factorization per solve. 0 turns them off; they are tried
+  /// before chord steps, and only where a factorization costs at least krylov_min_cost.
+  int krylov_iterations = 30;
   double krylov_tolerance = 1e-3;
+  /// Preconditioned steps are taken only where one factorization costs at least this many
+  /// back-substitutions (LinearSolver::factorization_cost, which grows with the mesh): each
+  /// conjugate-gradient iteration costs about one, and a step takes 1-30 of them. Measured on
+  /// Fig. 5 (Levenberg-Marquardt), on and off: the bar of 93312 tets (cost 193) 37 % less CPU
+  /// time, 11664 tets (52) 10 % less; the default bar of 1458 tets (16) the same, the frame of
+  /// 4320 tets (22, Fig. 4, long trial moves) 10-24 % more. 0 takes them at any size; a large
+  /// value (or krylov_iterations = 0) never.
+  double krylov_min_cost = 40.0;
   /// Keep the exact factorizations at two states where one was made (converged solutions,
   /// factorize_exact_hessian) in two factors: a new factorization goes into the factor not in
   /// use, so the one in use (the state the solve started from, when it was kept) survives; take

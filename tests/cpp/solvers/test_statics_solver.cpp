@@ -7,6 +7,8 @@
 #include <pliant/solvers/statics_solver.hpp>
 
 #include <functional>
+#include <limits>
+#include <string>
 #include <utility>
 
 namespace pliant {
@@ -129,6 +131,7 @@ TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
 TEST(StaticsSolver, PreconditionedStepsReachNewtonsEquilibriumWithOneFactorization) {
   StaticsOptions krylov;
   krylov.krylov_iterations = 30;
+  krylov.krylov_min_cost = 0.0;  // this bar's factorization is cheap: taken only when asked
   // 3 cm lifts one end far enough that the earlier Hessian alone (chord steps) stops contracting
   for (const double lift : {0.0005, 0.005, 0.03}) {
     SCOPED_TRACE(lift);
@@ -139,6 +142,44 @@ TEST(StaticsSolver, PreconditionedStepsReachNewtonsEquilibriumWithOneFactorizati
     if (k.krylov_steps == k.iterations) {
       EXPECT_EQ(k.factorizations, 1);  // only at the solution, for its stability
       EXPECT_LT(k.factorizations, n.factorizations);
+    }
+  }
+}
+
+TEST(StaticsSolver, PreconditionedStepsAreTakenWhereAFactorizationCostsEnough) {
+  for (const std::string& name : available_linear_solvers()) {
+    SCOPED_TRACE(name);
+    StaticsOptions o;
+    o.linear_solver = name;
+    // what a factorization costs, in back-substitutions, grows with the mesh
+    BarScene coarse({10, 2, 2}), bar;
+    StaticsSolver small(coarse.problem, o), solver(bar.problem, o);
+    EXPECT_EQ(solver.linear_solver().factorization_cost(), 0.0);  // not known before the analysis
+    ASSERT_TRUE(small.solve().converged());
+    ASSERT_TRUE(solver.solve().converged());
+    const double cost = solver.linear_solver().factorization_cost();
+    EXPECT_GT(small.linear_solver().factorization_cost(), 1.0);
+    EXPECT_GT(cost, small.linear_solver().factorization_cost());
+    // the default bar's is below the default threshold: Newton factorizes every step
+    EXPECT_LT(cost, StaticsOptions{}.krylov_min_cost);
+    StaticsSummary s = solve_after_lifting(bar, solver, 0.005);
+    ASSERT_TRUE(s.converged()) << s.brief_report();
+    EXPECT_EQ(s.krylov_steps, 0);
+    EXPECT_EQ(s.factorizations, s.iterations + 1);
+    // with the threshold at its cost, the same move by preconditioned steps
+    for (const double threshold : {cost, 1.001 * cost}) {
+      BarScene again;
+      o.krylov_min_cost = threshold;
+      StaticsSolver other(again.problem, o);
+      ASSERT_TRUE(other.solve().converged());
+      s = solve_after_lifting(again, other, 0.005);
+      ASSERT_TRUE(s.converged()) << s.brief_report();
+      if (threshold <= cost) {
+        EXPECT_GE(s.krylov_steps, 1);
+        EXPECT_LT((other.positions() - solver.positions()).cwiseAbs().maxCoeff(), 1e-7);
+      } else {
+        EXPECT_EQ(s.krylov_steps, 0);
+      }
     }
   }
 }
@@ -212,6 +253,33 @@ TEST(StaticsSolver, DeferredFinalFactorizationLeavesItToWhoNeedsIt) {
   EXPECT_EQ(deferring.total_factorizations(), before + 1);
   const MatX rhs = MatX::Random(plain_scene.problem->num_dofs(), 2);
   EXPECT_EQ((deferring.solve_with_hessian(rhs) - plain.solve_with_hessian(rhs)).cwiseAbs().maxCoeff(), 0.0);
+}
+
+TEST(StaticsSolver, DeferredSolveThatStartsConvergedFactorizesNothing) {
+  // an optimizer's trial whose first-order start already balances the forces: if the trial is
+  // rejected, it must have cost no factorization
+  BarScene scene({10, 2, 2}), other_scene({10, 2, 2});
+  StaticsSolver solver(scene.problem), other(other_scene.problem);
+  ASSERT_TRUE(solver.solve().converged());
+  MatX3 lifted = scene.anchor_rest;
+  lifted.col(2).array() += 0.01;
+  other_scene.anchors->set_targets(lifted);
+  ASSERT_TRUE(other.solve().converged());
+  // the lifted equilibrium, solved elsewhere, as the start
+  scene.anchors->set_targets(lifted);
+  solver.set_defer_final_factorization(true);
+  const long before = solver.total_factorizations();
+  const StaticsSummary s = solver.solve(as_positions(other.positions()));
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_EQ(s.iterations, 0);
+  EXPECT_EQ(s.factorizations, 0);
+  EXPECT_EQ(solver.total_factorizations(), before);
+  EXPECT_FALSE(solver.has_exact_factorization());
+  ASSERT_TRUE(solver.factorize_exact_hessian());  // made when the trial is accepted
+  EXPECT_EQ(solver.total_factorizations(), before + 1);
+  const MatX rhs = MatX::Random(scene.problem->num_dofs(), 1);
+  EXPECT_LT((solver.solve_with_hessian(rhs) - other.solve_with_hessian(rhs)).cwiseAbs().maxCoeff(),
+            1e-12 * other.solve_with_hessian(rhs).cwiseAbs().maxCoeff());
 }
 
 TEST(StaticsSolver, KeptFactorizationIsTakenBackOnReturningToItsState) {
@@ -383,6 +451,8 @@ TEST(StaticsSolver, OptionsAreValidated) {
       [](StaticsOptions& o) { o.chord_steps = 3, o.chord_contraction = 1.0; },
       [](StaticsOptions& o) { o.krylov_iterations = -1; },
       [](StaticsOptions& o) { o.krylov_iterations = 10, o.krylov_tolerance = 0.0; },
+      [](StaticsOptions& o) { o.krylov_min_cost = -1.0; },
+      [](StaticsOptions& o) { o.krylov_min_cost = std::numeric_limits<double>::quiet_NaN(); },
   };
   for (const auto& make_bad : bad) {
     opt = StaticsOptions{};
