@@ -463,10 +463,12 @@ def expect_iterations(r, pinned, margin):
     assert r.iterations <= int(margin * pinned), f"{r.iterations} iterations, pinned {pinned}: {r.brief_report()}"
 
 
-# (case, method): iterations measured when pinned, and the final mean error (mm) then
+# (case, method): iterations measured when pinned, and the final mean error (mm) then. LM's
+# initial damping 1e-4 (was 1e-3, which held its first steps back) took Fig. 5 from 29 to 21 and
+# Fig. 4 from 10 to 8.
 PINNED_ITERATIONS = {
-    ("fig5", "gauss_newton"): (28, 0.9282),
-    ("fig4", "gauss_newton"): (11, 0.0),
+    ("fig5", "gauss_newton"): (21, 0.9282),
+    ("fig4", "gauss_newton"): (8, 0.0),
     ("fig5", "ipopt"): (41, 0.9924),
     ("fig4", "ipopt"): (13, 0.0),
 }
@@ -490,12 +492,13 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
 # the next trial starts with the current state's factorization, kept aside (3.59 -> 3.48; the
 # quasi-Newton methods, which reject more trials, 5.27 -> 4.71 and 5.18 -> 4.68 before their
 # structured model, 4.88 since: 161 in 33 iterations, 23 rejected trials; 5.26 without the kept
-# factorization, which the solver's own tests catch).
+# factorization, which the solver's own tests catch). With the initial damping 1e-4, fewer and
+# longer steps: Fig. 5 LM 3.43 (72 in 21), Fig. 4 LM 3.75 (30 in 8), BFGS and L-BFGS 4.53 (86 in 19).
 PINNED_FACTORIZATIONS_PER_ITERATION = {
-    ("fig5", "gauss_newton"): 3.48,
-    ("fig4", "gauss_newton"): 3.5,
-    ("fig5", "bfgs"): 4.88,
-    ("fig5", "lbfgs"): 4.88,
+    ("fig5", "gauss_newton"): 3.43,
+    ("fig4", "gauss_newton"): 3.75,
+    ("fig5", "bfgs"): 4.53,
+    ("fig5", "lbfgs"): 4.53,
 }
 
 
@@ -509,11 +512,12 @@ def test_factorizations_per_iteration_stay_where_they_were(paper_case, case, met
 # The quasi-Newton methods forget what they learnt whenever a step is cut, which makes their counts
 # less regular than LM's: the same regression test, with a wider margin. Their structured model
 # (Gauss-Newton at each iterate plus a secant model of the rest) took them from 49-50 to 33 on
-# Fig. 5 and from 23 to 9 on Fig. 4.
+# Fig. 5 and from 23 to 9 on Fig. 4; the initial damping 1e-4 of that Gauss-Newton part, Fig. 5
+# from 33 to 19.
 PINNED_QUASI_NEWTON_ITERATIONS = {
-    ("fig5", "bfgs"): 33,
+    ("fig5", "bfgs"): 19,
     ("fig4", "bfgs"): 9,
-    ("fig5", "lbfgs"): 33,
+    ("fig5", "lbfgs"): 19,
     ("fig4", "lbfgs"): 9,
 }
 

@@ -36,8 +36,11 @@ struct OptimizerOptions {
   int max_line_search_steps = 20;
   double armijo = 1e-4;
   /// Levenberg-Marquardt mu (and the quasi-Newton methods' damping of their Gauss-Newton part),
-  /// relative to the mean diagonal of J^T J
-  double initial_damping = 1e-3;
+  /// relative to the mean diagonal of J^T J, at the start and after each restart. The damping
+  /// only shrinks by a factor per accepted step, so a start too high holds the first ten or so
+  /// steps back: Fig. 5 from 1e-3 to 1e-4, Levenberg-Marquardt 29 -> 21 iterations, BFGS and
+  /// L-BFGS 33 -> 19; Fig. 4 10 -> 8 (the same final errors). Much lower overshoots: 1e-7, 49.
+  double initial_damping = 1e-4;
   bool is_valid(std::string* why) const;
 };
 
