@@ -50,10 +50,15 @@ double NeoHookeanEnergy::element_energy(Index e, const VecX& x, Vec12* grad, Mat
   const Mat3 F = deformation_gradient(e, x);
   const auto r = static_cast<size_t>(mesh_->element_regions()[e]);
   const double mu = mu_[r], lambda = lambda_[r];
-  const double psi = neo_hookean_density(F, mu, lambda);
+  // J, ln J and F^-T once for the energy, the stress and the Hessian
+  const double J = F.determinant();
+  if (!(J > 0.0)) return std::numeric_limits<double>::infinity();
+  const double ln_J = std::log(J);
+  const double psi = neo_hookean_density(F, ln_J, mu, lambda);
   if (!std::isfinite(psi) || (grad == nullptr && hess == nullptr)) return s.volume * psi;
+  const Mat3 G = F.inverse().transpose();
   if (grad != nullptr) {
-    const Mat3 P = neo_hookean_stress(F, mu, lambda);
+    const Mat3 P = neo_hookean_stress(F, G, ln_J, mu, lambda);
     for (int a = 0; a < 4; ++a) grad->segment<3>(3 * a) = s.volume * P * s.grad.row(a).transpose();
   }
   if (hess != nullptr) {
@@ -65,8 +70,7 @@ double NeoHookeanEnergy::element_energy(Index e, const VecX& x, Vec12* grad, Mat
       // dP/dF = mu I + (mu - lambda ln J) G_il G_kj + lambda G_ij G_kl contracted with the shape
       // gradients n_a gives, with u_a = G n_a, the 3 x 3 blocks
       //   H_ab = V (mu (n_a . n_b) I + (mu - lambda ln J) u_b u_a^T + lambda u_a u_b^T)
-      const Mat3 G = F.inverse().transpose();
-      const double c = mu - lambda * std::log(F.determinant());
+      const double c = mu - lambda * ln_J;
       Eigen::Matrix<double, 3, 4> u;
       for (int a = 0; a < 4; ++a) u.col(a) = G * s.grad.row(a).transpose();
       for (int a = 0; a < 4; ++a)

@@ -11,14 +11,19 @@ namespace pliant {
 double neo_hookean_density(const Mat3& F, double mu, double lambda) {
   const double J = F.determinant();
   if (!(J > 0.0)) return std::numeric_limits<double>::infinity();
-  const double lnJ = std::log(J);
-  return 0.5 * mu * (F.squaredNorm() - 3.0) - mu * lnJ + 0.5 * lambda * lnJ * lnJ;
+  return neo_hookean_density(F, std::log(J), mu, lambda);
+}
+
+double neo_hookean_density(const Mat3& F, double ln_J, double mu, double lambda) {
+  return 0.5 * mu * (F.squaredNorm() - 3.0) - mu * ln_J + 0.5 * lambda * ln_J * ln_J;
 }
 
 Mat3 neo_hookean_stress(const Mat3& F, double mu, double lambda) {
-  const double J = F.determinant();
-  const Mat3 FinvT = F.inverse().transpose();
-  return mu * (F - FinvT) + lambda * std::log(J) * FinvT;
+  return neo_hookean_stress(F, F.inverse().transpose(), std::log(F.determinant()), mu, lambda);
+}
+
+Mat3 neo_hookean_stress(const Mat3& F, const Mat3& F_inv_T, double ln_J, double mu, double lambda) {
+  return mu * (F - F_inv_T) + lambda * ln_J * F_inv_T;
 }
 
 Mat9 neo_hookean_stress_derivative(const Mat3& F, double mu, double lambda) {
