@@ -217,6 +217,9 @@ void bind_fem(nb::module_& m) {
               "(0 disables).")
       .def_rw("chord_contraction", &StaticsOptions::chord_contraction,
               "Chord steps go on while each cuts the largest force by this factor or more.")
+      .def_rw("final_chord_step", &StaticsOptions::final_chord_step,
+              "Newton's last step with the previous iterate's factorization where the convergence so far says\n"
+              "it reaches the tolerance (one factorization fewer in most solves).")
       .def_rw("krylov_iterations", &StaticsOptions::krylov_iterations,
               "Conjugate-gradient iterations a Newton step may take, preconditioned with the factorization of an\n"
               "earlier state's exact Hessian, before the solve falls back to factorizing (0 disables).")

@@ -467,7 +467,7 @@ def expect_iterations(r, pinned, margin):
 # initial damping 1e-4 (was 1e-3, which held its first steps back) took Fig. 5 from 29 to 21 and
 # Fig. 4 from 10 to 8.
 PINNED_ITERATIONS = {
-    ("fig5", "gauss_newton"): (21, 0.9282),
+    ("fig5", "gauss_newton"): (22, 0.9282),
     ("fig4", "gauss_newton"): (8, 0.0),
     ("fig5", "ipopt"): (41, 0.9924),
     ("fig4", "ipopt"): (13, 0.0),
@@ -494,11 +494,13 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
 # structured model, 4.88 since: 161 in 33 iterations, 23 rejected trials; 5.26 without the kept
 # factorization, which the solver's own tests catch). With the initial damping 1e-4, fewer and
 # longer steps: Fig. 5 LM 3.43 (72 in 21), Fig. 4 LM 3.75 (30 in 8), BFGS and L-BFGS 4.53 (86 in 19).
+# Newton's last step with the iterate before's factorization where it converges
+# (StaticsOptions.final_chord_step): Fig. 5 LM 3.0 (66 in 22), BFGS and L-BFGS 4.05 (77 in 19).
 PINNED_FACTORIZATIONS_PER_ITERATION = {
-    ("fig5", "gauss_newton"): 3.43,
+    ("fig5", "gauss_newton"): 3.0,
     ("fig4", "gauss_newton"): 3.75,
-    ("fig5", "bfgs"): 4.53,
-    ("fig5", "lbfgs"): 4.53,
+    ("fig5", "bfgs"): 4.05,
+    ("fig5", "lbfgs"): 4.05,
 }
 
 

@@ -243,6 +243,13 @@ StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
 
 namespace {
 
+// A final chord step is taken when f^2 / f' is within this fraction of the tolerance: with a
+// Lipschitz Hessian the step with the iterate before's factorization leaves about 2 f^2 / f',
+// twice what Newton's contraction alone suggests. Where it does not converge after all (the first
+// Newton steps far from the solution are not yet quadratic), Newton factorizes one step later: one
+// back-substitution and one force evaluation lost, no factorization.
+constexpr double kFinalChordMargin = 0.5;
+
 // In Newton's final phase (the residual already 1000x below where it started; before that it
 // may wander while the energy drops), the best residual of the last `window` iterates is no
 // better than half the best before them.
@@ -272,6 +279,9 @@ StaticsSummary StaticsSolver::solve() {
   bool krylov = basis && options_.krylov_iterations > 0 &&
                 linear_->factorization_cost() >= options_.krylov_min_cost;
   bool chord = basis && !krylov && options_.chord_steps > 0;
+  // the last step was a full Newton step with the exact Hessian (a basis for a final chord step),
+  // or was that final chord step
+  bool newton_full = false, final_chord = false;
 
   VecX x = x_;
   for (Index k = 0; k < fixed_nodes_.size(); ++k) x.segment<3>(3 * fixed_nodes_[k]) = fixed_positions_.row(k).transpose();
@@ -302,12 +312,19 @@ StaticsSummary StaticsSolver::solve() {
       chord = false;
     const bool chord_step = chord && s.residual > s.tolerance;
     const bool krylov_step = krylov && s.residual > s.tolerance;
+    // Newton's last step with the factorization of the iterate before (StaticsOptions::
+    // final_chord_step): after a full Newton step that cut the force from f' to f, a step with
+    // that Hessian cuts it about as much again, to ~f^2 / f'
+    const bool final_chord_step =
+        options_.final_chord_step && newton_full && s.residual > s.tolerance &&
+        s.residual * s.residual <= kFinalChordMargin * s.tolerance * s.residual_history[static_cast<size_t>(it - 1)];
+    const bool borrowed = chord || krylov || final_chord;  // the held factorization is not x's
     // converged (after a step, or at a start away from the held factorization), with the
     // factorization at the solution left to whoever needs it
     const bool deferred = defer_final_ && !(it == 0 && reuse) && s.residual <= s.tolerance;
-    if (chord_step || krylov_step) {
+    if (chord_step || krylov_step || final_chord_step) {
       factor_exact_ = false;  // what is held is not the Hessian at x
-    } else if (!(it == 0 && reuse) && !((chord || krylov) && s.residual <= s.tolerance) && !deferred) {
+    } else if (!(it == 0 && reuse) && !(borrowed && s.residual <= s.tolerance) && !deferred) {
       bool exact = false;
       const bool project = options_.projection == PsdProjection::ALWAYS;
       if (!factorize_current(x, project, s, &exact)) {
@@ -317,8 +334,9 @@ StaticsSummary StaticsSolver::solve() {
       }
       factor_exact_ = exact;
       factor_revision_ = problem_->hessian_revision();
+      final_chord = false;
     }
-    factor_current_ = !(chord || krylov) && !deferred;
+    factor_current_ = !(chord || krylov || final_chord || final_chord_step) && !deferred;
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
       if (deferred) {  // what is held is an earlier iterate's: factorize_exact_hessian() makes it
@@ -326,7 +344,7 @@ StaticsSummary StaticsSolver::solve() {
         break;
       }
       // converged by chord or preconditioned steps: the held factorization is from elsewhere
-      if (chord || krylov) factor_exact_ = false;
+      if (borrowed) factor_exact_ = false;
       if (!factor_exact_) {
         // balanced forces, but is it a minimum? Only if the exact Hessian is positive definite
         ScopedTimer t(s.factorization_seconds);
@@ -395,8 +413,9 @@ StaticsSummary StaticsSolver::solve() {
       }
       if (accepted) break;
     }
-    if (!accepted && (chord_step || krylov_step)) {  // the earlier Hessian misleads here: Newton from this iterate
-      chord = krylov = false;
+    if (!accepted && (chord_step || krylov_step || final_chord_step)) {
+      // the earlier Hessian misleads here: Newton from this iterate
+      chord = krylov = newton_full = false;
       s.residual_history.pop_back();
       --it;
       continue;
@@ -411,6 +430,9 @@ StaticsSummary StaticsSolver::solve() {
       if (alpha < 1.0) chord = false;  // a cut step: the earlier Hessian no longer models it well
     }
     if (krylov_step) ++s.krylov_steps;
+    if (final_chord_step) ++s.chord_steps;
+    final_chord = final_chord_step;
+    newton_full = !chord_step && !krylov_step && !final_chord_step && factor_exact_ && alpha == 1.0;
     x = xt;
     E = Et;
     g = problem_->gradient(x);

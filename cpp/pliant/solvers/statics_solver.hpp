@@ -47,6 +47,13 @@ struct StaticsOptions {
   /// changes too much: off by default; ShapeScene::follow turns them on for its pieces.
   int chord_steps = 0;
   double chord_contraction = 0.15;
+  /// Newton's last step with the factorization of the iterate before, instead of a new one,
+  /// where the convergence so far says it reaches the tolerance: after a full Newton step cut
+  /// the largest force from f' to f, a step with that Hessian leaves about 2 f^2 / f' (quadratic
+  /// convergence; taken when that is within the tolerance). Newton goes on as usual where it
+  /// does not converge. Default bar, Fig. 5: Levenberg-Marquardt 3.43 -> 3.0 factorizations per
+  /// iteration, BFGS 4.53 -> 4.05 (8-10 % less CPU time); Fig. 4: 30 -> 30, 33 -> 32.
+  bool final_chord_step = true;
   /// Preconditioned Newton steps: a solve that does not start where the held factorization was
   /// made, but holds one of the exact Hessian at an earlier state (the last converged solve's),
   /// solves each Newton system H(x) d = -g by conjugate gradients preconditioned with that

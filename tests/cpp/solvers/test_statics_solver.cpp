@@ -71,8 +71,9 @@ TEST(StaticsSolver, WarmResolveAfterSmallAnchorMoveTakesFewIterations) {
   const StaticsSummary s = solver.solve();
   ASSERT_TRUE(s.converged()) << s.brief_report();
   EXPECT_LE(s.iterations, 3);
-  // the first step reused the factorization held at the previous solution
-  EXPECT_EQ(s.factorizations, s.iterations);
+  // the first step reused the factorization held at the previous solution (and a final chord
+  // step, if any, the one before)
+  EXPECT_EQ(s.factorizations, s.iterations - s.chord_steps);
   EXPECT_TRUE(solver.has_exact_factorization());
 }
 
@@ -90,11 +91,18 @@ StaticsSummary solve_after_lifting(BarScene& scene, StaticsSolver& solver, doubl
 }
 
 // Two default bars solved, then both lifted by `lift`: one solved with `options`, one by plain
-// Newton. Both must converge to the same equilibrium, within the tolerance, and the first must
-// then hold the exact factorization there. Returns (with options, Newton).
+// Newton (a factorization every step). Both must converge to the same equilibrium, within the
+// tolerance, and the first must then hold the exact factorization there. Returns (with options, Newton).
+StaticsOptions plain_newton() {
+  StaticsOptions o;
+  o.final_chord_step = false;
+  o.krylov_iterations = 0;
+  return o;
+}
+
 std::pair<StaticsSummary, StaticsSummary> lifted_against_newton(const StaticsOptions& options, double lift) {
   BarScene scene, newton_scene;
-  StaticsSolver solver(scene.problem, options), newton(newton_scene.problem);
+  StaticsSolver solver(scene.problem, options), newton(newton_scene.problem, plain_newton());
   EXPECT_TRUE(solver.solve().converged());
   EXPECT_TRUE(newton.solve().converged());
   const StaticsSummary s = solve_after_lifting(scene, solver, lift);
@@ -165,7 +173,7 @@ TEST(StaticsSolver, PreconditionedStepsAreTakenWhereAFactorizationCostsEnough) {
     StaticsSummary s = solve_after_lifting(bar, solver, 0.005);
     ASSERT_TRUE(s.converged()) << s.brief_report();
     EXPECT_EQ(s.krylov_steps, 0);
-    EXPECT_EQ(s.factorizations, s.iterations + 1);
+    EXPECT_EQ(s.factorizations, s.iterations + 1 - s.chord_steps);  // the final chord step's none
     // with the threshold at its cost, the same move by preconditioned steps
     for (const double threshold : {cost, 1.001 * cost}) {
       BarScene again;
@@ -184,6 +192,42 @@ TEST(StaticsSolver, PreconditionedStepsAreTakenWhereAFactorizationCostsEnough) {
   }
 }
 
+TEST(StaticsSolver, FinalChordStepSavesAFactorizationAndReachesNewtonsEquilibrium) {
+  // lifts that take Newton two to four steps from the tilted start; the same iterates as Newton's
+  // up to the first where its force fell fast enough, f^2 <= 0.5 tol f' (the same to the bar's
+  // first equilibria, which either solver found within the tolerance)
+  const auto same = [](double a, double b, double tol) { return std::abs(a - b) <= 1e-6 * std::abs(b) + tol; };
+  int taken = 0;
+  for (const double lift : {0.002, 0.005, 0.02}) {
+    SCOPED_TRACE(lift);
+    const auto [c, n] = lifted_against_newton(StaticsOptions{}, lift);
+    EXPECT_EQ(n.chord_steps, 0);
+    EXPECT_EQ(n.factorizations, n.iterations + 1);
+    ASSERT_GE(n.iterations, 2);
+    const auto& r = n.residual_history;
+    size_t k = 1;
+    while (k < r.size() && !(r[k] > n.tolerance && r[k] * r[k] <= 0.5 * n.tolerance * r[k - 1])) ++k;
+    // (lifted_against_newton checks the equilibrium, and the exact factorization held there)
+    EXPECT_LE(c.factorizations, n.factorizations);
+    EXPECT_EQ(c.factorizations, c.iterations + 1 - c.chord_steps);
+    if (k == r.size()) {  // never fast enough: Newton all the way
+      EXPECT_EQ(c.chord_steps, 0);
+      ASSERT_EQ(c.residual_history.size(), r.size());
+      for (size_t i = 0; i < r.size(); ++i) EXPECT_TRUE(same(c.residual_history[i], r[i], n.tolerance)) << i;
+      continue;
+    }
+    ++taken;
+    EXPECT_EQ(c.chord_steps, 1);
+    ASSERT_GT(c.residual_history.size(), k + 1);
+    for (size_t i = 0; i <= k; ++i) EXPECT_TRUE(same(c.residual_history[i], r[i], n.tolerance)) << i;
+    if (k + 2 == r.size() && c.residual_history.size() == k + 2) {
+      EXPECT_EQ(c.factorizations, n.factorizations - 1);  // converged by it: one factorization fewer
+      EXPECT_LE(c.residual, c.tolerance);
+    }
+  }
+  EXPECT_GE(taken, 1);  // 0.005: 1.1e7, 1.1e4, 1.44 tolerances, then the chord step
+}
+
 TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
   BarScene scene({10, 2, 2});
   StaticsSolver solver(scene.problem);
@@ -191,7 +235,7 @@ TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
   scene.anchors->set_stiffness(2.0 * scene.anchors->stiffness());
   const StaticsSummary s = solver.solve();
   ASSERT_TRUE(s.converged()) << s.brief_report();
-  EXPECT_EQ(s.factorizations, s.iterations + 1);
+  EXPECT_EQ(s.factorizations, s.iterations + 1 - s.chord_steps);  // none at the start, nor for a final chord step
   // same answer as a solver that never reused anything
   StaticsOptions fresh;
   fresh.reuse_factorization = false;
