@@ -172,9 +172,12 @@ def load_sequence(path) -> Sequence:
                                         f"got {sv!r}")
     optimizer = {"method": "gauss_newton"}
     if "optimizer" in top:
-        ov = _py(top["optimizer"][1])
+        on = top["optimizer"][1]
+        ov = _py(on)
         if not isinstance(ov, dict):
-            _err(path, top["optimizer"][1], "optimizer must be a mapping of OptimizerOptions fields")
+            _err(path, on, "optimizer must be a mapping of OptimizerOptions fields")
+        ov = {k: yaml_input.scalar(vn) if isinstance(ov.get(k), str) else ov[k]
+              for k, vn in ((_py(kn), vn) for kn, vn in on.value)}
         from . import control
 
         try:

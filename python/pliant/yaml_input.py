@@ -104,13 +104,20 @@ def value(node):
     return yaml.safe_load(yaml.serialize(node)) if node is not None else None
 
 
-def number(path, node, what, positive=False, error=ValueError) -> float:
+def scalar(node):
+    """value(node), except that an unquoted number YAML 1.1 reads as a string (1e-3, without a
+    dot) is the number it plainly is."""
     v = value(node)
     if isinstance(v, str) and isinstance(node, yaml.ScalarNode) and node.style is None:
-        try:  # YAML 1.1 reads an unquoted 1e-3 (no dot) as a string; it is plainly a number
+        try:
             v = float(v)
         except ValueError:
             pass
+    return v
+
+
+def number(path, node, what, positive=False, error=ValueError) -> float:
+    v = scalar(node)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
         fail(path, node, f"{what} must be a {'positive ' if positive else ''}finite number, got {v!r}", error)
     return float(v)

@@ -20,6 +20,15 @@ def write(tmp_path, text):
     return p
 
 
+def test_optimizer_numbers_without_a_dot_are_numbers(tmp_path):
+    # YAML 1.1 reads 1e-4 as a string; the optimizer options take it as the number it plainly is
+    seq = sequence.load_sequence(write(tmp_path, "optimizer: {initial_damping: 1e-4, method: lbfgs}\n"
+                                                 "steps: [{at: 0, note: x}]\n"))
+    assert seq.optimizer == {"method": "lbfgs", "initial_damping": 1e-4}
+    with pytest.raises(sequence.SequenceError, match="initial_damping"):  # quoted, it is text
+        sequence.load_sequence(write(tmp_path, "optimizer: {initial_damping: '1e-4'}\nsteps: [{at: 0, note: x}]\n"))
+
+
 def test_shipped_sequences_parse():
     names = sorted(p.name for p in SEQUENCES.glob("*.yaml"))
     assert names == ["fig4_frame.yaml", "fig5_s_curve.yaml", "fig7_session.yaml", "plate.yaml", "ring.yaml",
