@@ -464,11 +464,10 @@ def expect_iterations(r, pinned, margin):
 
 
 # (case, method): iterations measured when pinned, and the final mean error (mm) then. LM's
-# initial damping 1e-4 (was 1e-3, which held its first steps back) took Fig. 5 from 29 to 21 and
-# Fig. 4 from 10 to 8.
+# initial damping 2e-4 (was 1e-3, which held its first steps back) took Fig. 5 from 28 to 23.
 PINNED_ITERATIONS = {
-    ("fig5", "gauss_newton"): (22, 0.9282),
-    ("fig4", "gauss_newton"): (8, 0.0),
+    ("fig5", "gauss_newton"): (23, 0.9282),
+    ("fig4", "gauss_newton"): (10, 0.0),
     ("fig5", "ipopt"): (41, 0.9924),
     ("fig4", "ipopt"): (13, 0.0),
 }
@@ -492,15 +491,15 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
 # the next trial starts with the current state's factorization, kept aside (3.59 -> 3.48; the
 # quasi-Newton methods, which reject more trials, 5.27 -> 4.71 and 5.18 -> 4.68 before their
 # structured model, 4.88 since: 161 in 33 iterations, 23 rejected trials; 5.26 without the kept
-# factorization, which the solver's own tests catch). With the initial damping 1e-4, fewer and
-# longer steps: Fig. 5 LM 3.43 (72 in 21), Fig. 4 LM 3.75 (30 in 8), BFGS and L-BFGS 4.53 (86 in 19).
-# Newton's last step with the iterate before's factorization where it converges
-# (StaticsOptions.final_chord_step): Fig. 5 LM 3.0 (66 in 22), BFGS and L-BFGS 4.05 (77 in 19).
+# factorization, which the solver's own tests catch). With the initial damping 2e-4, fewer and
+# longer steps, and Newton's last step taken with the iterate before's factorization where it
+# converges (StaticsOptions.final_chord_step): Fig. 5 LM 3.0 (69 in 23), Fig. 4 LM 3.6 (36 in 10),
+# BFGS 3.56 (64 in 18), L-BFGS 3.76 (64 in 17).
 PINNED_FACTORIZATIONS_PER_ITERATION = {
     ("fig5", "gauss_newton"): 3.0,
-    ("fig4", "gauss_newton"): 3.75,
-    ("fig5", "bfgs"): 4.05,
-    ("fig5", "lbfgs"): 4.05,
+    ("fig4", "gauss_newton"): 3.6,
+    ("fig5", "bfgs"): 3.56,
+    ("fig5", "lbfgs"): 3.76,
 }
 
 
@@ -514,12 +513,12 @@ def test_factorizations_per_iteration_stay_where_they_were(paper_case, case, met
 # The quasi-Newton methods forget what they learnt whenever a step is cut, which makes their counts
 # less regular than LM's: the same regression test, with a wider margin. Their structured model
 # (Gauss-Newton at each iterate plus a secant model of the rest) took them from 49-50 to 33 on
-# Fig. 5 and from 23 to 9 on Fig. 4; the initial damping 1e-4 of that Gauss-Newton part, Fig. 5
-# from 33 to 19.
+# Fig. 5 and from 23 to 9 on Fig. 4; the initial damping 2e-4 of that Gauss-Newton part, Fig. 5
+# from 33 to 17-18.
 PINNED_QUASI_NEWTON_ITERATIONS = {
-    ("fig5", "bfgs"): 19,
+    ("fig5", "bfgs"): 18,
     ("fig4", "bfgs"): 9,
-    ("fig5", "lbfgs"): 19,
+    ("fig5", "lbfgs"): 17,
     ("fig4", "lbfgs"): 9,
 }
 

@@ -38,9 +38,11 @@ struct OptimizerOptions {
   /// Levenberg-Marquardt mu (and the quasi-Newton methods' damping of their Gauss-Newton part),
   /// relative to the mean diagonal of J^T J, at the start and after each restart. The damping
   /// only shrinks by a factor per accepted step, so a start too high holds the first ten or so
-  /// steps back: Fig. 5 from 1e-3 to 1e-4, Levenberg-Marquardt 29 -> 21 iterations, BFGS and
-  /// L-BFGS 33 -> 19; Fig. 4 10 -> 8 (the same final errors). Much lower overshoots: 1e-7, 49.
-  double initial_damping = 1e-4;
+  /// steps back. From 1e-3 to 2e-4 (the same final errors): Fig. 5 Levenberg-Marquardt 28 -> 23
+  /// iterations, BFGS and L-BFGS 33 -> 17-18, Fig. 5 on 11664 tets 29 -> 28, a 2 cm re-target
+  /// 14 -> 12, Fig. 4 10 -> 10. Lower starts win some cases and lose others (1e-4: Fig. 4 8, but
+  /// 11664 tets 30 with 7 more rejected trials); much lower overshoots (1e-7: Fig. 5 49).
+  double initial_damping = 2e-4;
   bool is_valid(std::string* why) const;
 };
 

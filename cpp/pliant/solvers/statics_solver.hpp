@@ -52,7 +52,8 @@ struct StaticsOptions {
   /// the largest force from f' to f, a step with that Hessian leaves about 2 f^2 / f' (quadratic
   /// convergence; taken when that is within the tolerance). Newton goes on as usual where it
   /// does not converge. Default bar, Fig. 5: Levenberg-Marquardt 3.43 -> 3.0 factorizations per
-  /// iteration, BFGS 4.53 -> 4.05 (8-10 % less CPU time); Fig. 4: 30 -> 30, 33 -> 32.
+  /// iteration, BFGS 4.53 -> 4.05 (8-10 % less CPU time); Fig. 4: 30 -> 30, 33 -> 32 (measured
+  /// with initial_damping 1e-4).
   bool final_chord_step = true;
   /// Preconditioned Newton steps: a solve that does not start where the held factorization was
   /// made, but holds one of the exact Hessian at an earlier state (the last converged solve's),
