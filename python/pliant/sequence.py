@@ -176,9 +176,12 @@ def load_sequence(path) -> Sequence:
         ov = _py(on)
         if not isinstance(ov, dict):
             _err(path, on, "optimizer must be a mapping of OptimizerOptions fields")
-        ov = {k: yaml_input.scalar(vn) if isinstance(ov.get(k), str) else ov[k]
-              for k, vn in ((_py(kn), vn) for kn, vn in on.value)}
         from . import control
+
+        # a number field written 1e-4 (no dot) is the number, not text
+        floats = {k for k in ov if isinstance(getattr(control.OptimizerOptions(), str(k), None), float)}
+        ov = {k: yaml_input.scalar(vn) if k in floats and isinstance(ov[k], str) else ov[k]
+              for k, vn in ((_py(kn), vn) for kn, vn in on.value)}
 
         try:
             control.make_options(**{**optimizer, **ov})

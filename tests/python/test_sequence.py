@@ -27,6 +27,8 @@ def test_optimizer_numbers_without_a_dot_are_numbers(tmp_path):
     assert seq.optimizer == {"method": "lbfgs", "initial_damping": 1e-4}
     with pytest.raises(sequence.SequenceError, match="initial_damping"):  # quoted, it is text
         sequence.load_sequence(write(tmp_path, "optimizer: {initial_damping: '1e-4'}\nsteps: [{at: 0, note: x}]\n"))
+    with pytest.raises(sequence.SequenceError, match="unknown optimizer 'inf'"):  # only number fields
+        sequence.load_sequence(write(tmp_path, "optimizer: {method: inf}\nsteps: [{at: 0, note: x}]\n"))
 
 
 def test_shipped_sequences_parse():

@@ -29,7 +29,7 @@ class LinearSolver {
   virtual bool has_factorization() const = 0;
   /// What one numeric factorization costs in solves with one right-hand side: its flops over a
   /// solve's 4 nnz(L), from the analysis (CHOLMOD) or the first factorization (Eigen); 0 while
-  /// not known. It grows with the mesh (16 on the default bar of 1458 tets, 52 at 11664, 190
+  /// not known. It grows with the mesh (16 on the default bar of 1458 tets, 52 at 11664, 193
   /// at 93312): what decides whether iterative steps preconditioned with an earlier
   /// factorization pay (StaticsOptions::krylov_min_cost).
   virtual double factorization_cost() const = 0;

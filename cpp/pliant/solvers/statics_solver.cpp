@@ -316,7 +316,7 @@ StaticsSummary StaticsSolver::solve() {
     // final_chord_step): after a full Newton step that cut the force from f' to f, a step with
     // that Hessian cuts it about as much again, to ~f^2 / f'
     const bool final_chord_step =
-        options_.final_chord_step && newton_full && s.residual > s.tolerance &&
+        options_.final_chord_step && newton_full && s.residual > s.tolerance && it < options_.max_iterations &&
         s.residual * s.residual <= kFinalChordMargin * s.tolerance * s.residual_history[static_cast<size_t>(it - 1)];
     const bool borrowed = chord || krylov || final_chord;  // the held factorization is not x's
     // converged (after a step, or at a start away from the held factorization), with the

@@ -51,9 +51,9 @@ struct StaticsOptions {
   /// where the convergence so far says it reaches the tolerance: after a full Newton step cut
   /// the largest force from f' to f, a step with that Hessian leaves about 2 f^2 / f' (quadratic
   /// convergence; taken when that is within the tolerance). Newton goes on as usual where it
-  /// does not converge. Default bar, Fig. 5: Levenberg-Marquardt 3.43 -> 3.0 factorizations per
-  /// iteration, BFGS 4.53 -> 4.05 (8-10 % less CPU time); Fig. 4: 30 -> 30, 33 -> 32 (measured
-  /// with initial_damping 1e-4).
+  /// does not converge. Fig. 5 on the default bar, off -> on: Levenberg-Marquardt 93 -> 69
+  /// factorizations (3.58 -> 3.0 per iteration), BFGS and L-BFGS 75 -> 64; Fig. 4 (the frame)
+  /// 41 -> 36 and 40 -> 35.
   bool final_chord_step = true;
   /// Preconditioned Newton steps: a solve that does not start where the held factorization was
   /// made, but holds one of the exact Hessian at an earlier state (the last converged solve's),
@@ -63,7 +63,8 @@ struct StaticsOptions {
   /// Newton). A step that meets negative curvature, needs more than krylov_iterations, or finds
   /// no descent in the line search falls back to factorizing for the rest of the solve; a
   /// converged solve then factorizes once at the solution (its stability, and the factorization
-  /// the sensitivity needs): one factorization per solve. 0 turns them off; they are tried
+  /// the sensitivity needs): one factorization per solve (none for a deferred one, see
+  /// set_defer_final_factorization). 0 turns them off; they are tried
   /// before chord steps, and only where a factorization costs at least krylov_min_cost.
   int krylov_iterations = 30;
   double krylov_tolerance = 1e-3;

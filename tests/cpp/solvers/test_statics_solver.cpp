@@ -120,6 +120,7 @@ std::pair<StaticsSummary, StaticsSummary> lifted_against_newton(const StaticsOpt
 TEST(StaticsSolver, ChordStepsReuseAnEarlierFactorizationWhileTheyContract) {
   StaticsOptions chord;
   chord.chord_steps = 10;
+  chord.final_chord_step = false;  // counted as chord steps too: these are the first steps' only
   for (const double lift : {0.0005, 0.03}) {
     SCOPED_TRACE(lift);
     const auto [c, n] = lifted_against_newton(chord, lift);
@@ -197,7 +198,7 @@ TEST(StaticsSolver, FinalChordStepSavesAFactorizationAndReachesNewtonsEquilibriu
   // up to the first where its force fell fast enough, f^2 <= 0.5 tol f' (the same to the bar's
   // first equilibria, which either solver found within the tolerance)
   const auto same = [](double a, double b, double tol) { return std::abs(a - b) <= 1e-6 * std::abs(b) + tol; };
-  int taken = 0;
+  int taken = 0, saved = 0;
   for (const double lift : {0.002, 0.005, 0.02}) {
     SCOPED_TRACE(lift);
     const auto [c, n] = lifted_against_newton(StaticsOptions{}, lift);
@@ -221,11 +222,14 @@ TEST(StaticsSolver, FinalChordStepSavesAFactorizationAndReachesNewtonsEquilibriu
     ASSERT_GT(c.residual_history.size(), k + 1);
     for (size_t i = 0; i <= k; ++i) EXPECT_TRUE(same(c.residual_history[i], r[i], n.tolerance)) << i;
     if (k + 2 == r.size() && c.residual_history.size() == k + 2) {
+      ++saved;
       EXPECT_EQ(c.factorizations, n.factorizations - 1);  // converged by it: one factorization fewer
       EXPECT_LE(c.residual, c.tolerance);
     }
   }
-  EXPECT_GE(taken, 1);  // 0.005: 1.1e7, 1.1e4, 1.44 tolerances, then the chord step
+  // 0.005: 1.1e7, 1.1e4, 1.44 tolerances, then the chord step, which converges
+  EXPECT_GE(taken, 1);
+  EXPECT_GE(saved, 1);
 }
 
 TEST(StaticsSolver, StiffnessChangeForcesARefactorization) {
