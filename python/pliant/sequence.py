@@ -173,15 +173,16 @@ def load_sequence(path) -> Sequence:
     optimizer = {"method": "gauss_newton"}
     if "optimizer" in top:
         on = top["optimizer"][1]
-        ov = _py(on)
-        if not isinstance(ov, dict):
+        if not isinstance(on, yaml.MappingNode):
             _err(path, on, "optimizer must be a mapping of OptimizerOptions fields")
         from . import control
 
         # a number field written 1e-4 (no dot) is the number, not text
-        floats = {k for k in ov if isinstance(getattr(control.OptimizerOptions(), str(k), None), float)}
-        ov = {k: yaml_input.scalar(vn) if k in floats and isinstance(ov[k], str) else ov[k]
-              for k, vn in ((_py(kn), vn) for kn, vn in on.value)}
+        defaults = control.OptimizerOptions()
+        ov = {}
+        for kn, vn in on.value:
+            k = _py(kn)
+            ov[k] = yaml_input.scalar(vn) if isinstance(getattr(defaults, str(k), None), float) else _py(vn)
 
         try:
             control.make_options(**{**optimizer, **ov})

@@ -120,6 +120,11 @@ OptimizerStatus ThetaOptimizer::line_search(ReducedProblem& problem, const VecX&
 
 namespace {
 
+// The Gauss-Newton matrix J^T J + C (C the theta-only terms' PSD Hessians), undamped.
+MatX gauss_newton_matrix(ReducedProblem& problem, const MatX& J) {
+  return J.transpose() * J + problem.theta_hessian();
+}
+
 // Relative damping of the quasi-Newton methods' Gauss-Newton part, adapted like
 // Levenberg-Marquardt's: less after a full step was accepted, more after the line search had to
 // cut it (the model trusted too far).
@@ -165,7 +170,7 @@ class StructuredModel {
         update(A_, q);
       }
     }
-    MatX M = J_.transpose() * J_ + problem.theta_hessian();
+    MatX M = gauss_newton_matrix(problem, J_);
     const double shift = mu * std::max(M.diagonal().mean(), 1e-300);
     M.diagonal().array() += shift;
     Eigen::LDLT<MatX> with_a(M + A_);
@@ -210,7 +215,8 @@ class StructuredModel {
 // line search retries once from a fresh model, damping adapts as Levenberg-Marquardt's does.
 class QuasiNewton : public ThetaOptimizer {
  protected:
-  QuasiNewton(const OptimizerOptions& o, int memory) : ThetaOptimizer(o), structured_(memory) {}
+  QuasiNewton(const OptimizerOptions& o, int memory)
+      : ThetaOptimizer(o), structured_(memory), mu_(o.initial_damping) {}
   static bool has_structure(const ReducedProblem& problem) { return problem.objective().num_residuals() > 0; }
   void reset_structured() {
     structured_.reset();
@@ -237,7 +243,7 @@ class QuasiNewton : public ThetaOptimizer {
     return converged(f_old) ? OptimizerStatus::CONVERGED : OptimizerStatus::MAX_ITERATIONS;
   }
   StructuredModel structured_;
-  double mu_ = 1e-3;    // relative damping of the Gauss-Newton part
+  double mu_;           // relative damping of the Gauss-Newton part
   bool fresh_ = true;   // nothing learnt since the model was made
 };
 
@@ -359,8 +365,7 @@ class LevenbergMarquardt final : public ThetaOptimizer {
     nu_ = 2.0;
   }
   OptimizerStatus step(ReducedProblem& problem) override {
-    const MatX J = problem.residual_jacobian();
-    MatX H = J.transpose() * J + problem.theta_hessian();
+    const MatX H = gauss_newton_matrix(problem, problem.residual_jacobian());
     const Index n = theta_.size();
     if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().mean(), 1e-12);
     const double f_old = f_;
