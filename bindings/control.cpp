@@ -121,6 +121,13 @@ void bind_control(nb::module_& m) {
            "Statics at theta (rad), warm-started; continuation=True retries a failure in 2, 4, 8, 16 steps.\n"
            "Returns a StaticsSummary; failure keeps the previous state.")
       .def("solve_reference", PLIANT_GUARDED(solve_reference), nb::call_guard<nb::gil_scoped_release>())
+      .def("solve_trial", PLIANT_GUARDED(solve_trial), "theta"_a, nb::call_guard<nb::gil_scoped_release>(),
+           "An optimizer's trial point: solve(theta, False) without the factorization at the solution, so\n"
+           "CONVERGED does not yet say the equilibrium is stable; check_stable() does.")
+      .def("check_stable", PLIANT_GUARDED(check_stable), "adopt"_a = false, nb::call_guard<nb::gil_scoped_release>(),
+           "Whether the current state is a stable equilibrium (the exact Hessian positive definite there).\n"
+           "adopt=True, while solver.accept_adopted is set, may take the factorization made before the last\n"
+           "Newton step instead (StaticsOptions.adopt_contraction).")
       .def(
           "solve_from_guess",
           [](ShapeScene& s, ConstRef<VecX> theta, ConstRef<MatX3> x_guess) {

@@ -234,6 +234,10 @@ void bind_fem(nb::module_& m) {
       .def_rw("prediction_order", &StaticsOptions::prediction_order,
               "A scene's solve at new joint angles starts from the first-order (1) or second-order (2, default)\n"
               "prediction of the equilibrium there, from the factorization held at the current one.")
+      .def_rw("adopt_contraction", &StaticsOptions::adopt_contraction,
+              "An optimizer's accepted trial keeps the factorization made before its last Newton step where the\n"
+              "chord correction there is at most this fraction of that step (no factorization at the solution);\n"
+              "0 never.")
       .def_rw("linear_solver", &StaticsOptions::linear_solver,
               "'cholmod', 'cholmod_supernodal', 'cholmod_simplicial' or 'eigen'.");
 
@@ -286,6 +290,15 @@ void bind_fem(nb::module_& m) {
       .def_prop_ro("factorization_cost", [](const StaticsSolver& s) { return s.linear_solver().factorization_cost(); },
                    "What one factorization costs in back-substitutions (flops over 4 nnz(L)); 0 while not known.")
       .def("has_exact_factorization", &StaticsSolver::has_exact_factorization)
+      .def("adopt_factorization", &StaticsSolver::adopt_factorization,
+           "After a deferred converged solve: take the factorization made before its last Newton step as the\n"
+           "solution's where the chord correction is small (StaticsOptions.adopt_contraction). True if adopted.")
+      .def_prop_rw("accept_adopted", &StaticsSolver::accepts_adopted, &StaticsSolver::set_accept_adopted,
+                   "While True (an optimizer's run), an adopted factorization counts as the exact one at its state.")
+      .def_prop_ro("factorization_adopted", &StaticsSolver::factorization_adopted,
+                   "The held factorization was adopted from the iterate before the last step (see adopt_contraction).")
+      .def_prop_ro("last_adoption_contraction", &StaticsSolver::last_adoption_contraction,
+                   "The contraction the last adoption attempt measured (NaN if there was nothing to adopt).")
       .def("factorize_exact_hessian", &StaticsSolver::factorize_exact_hessian,
            nb::call_guard<nb::gil_scoped_release>())
       .def("solve_with_hessian", &StaticsSolver::solve_with_hessian, "rhs"_a,

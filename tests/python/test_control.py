@@ -56,6 +56,36 @@ def test_path_derivatives_give_the_equilibrium_along_a_joint_direction(scene, be
         scene.core.path_derivatives(np.full(14, np.nan))
 
 
+def test_an_accepted_trial_can_adopt_the_factorization_of_its_last_newton_step(scene, bent_theta):
+    """What Levenberg-Marquardt does at each accepted step, from Python: the trial's solve defers
+    the factorization at its solution, check_stable(adopt=True) takes the one Newton made before its
+    last step (no factorization), and once adoption is no longer accepted the exact one is made."""
+    core, solver = scene.core, scene.core.solver
+    assert scene.solve(bent_theta).converged
+    exact_before = scene.sensitivity()
+    solver.accept_adopted = True
+    try:
+        step = np.random.default_rng(8).uniform(-0.02, 0.02, 14)
+        assert core.solve_trial(bent_theta + step).converged
+        made = core.factorizations
+        assert core.check_stable(adopt=True)
+        assert core.factorizations == made
+        assert solver.factorization_adopted
+        assert 0.0 < solver.last_adoption_contraction <= solver.options.adopt_contraction
+        adopted = scene.sensitivity()
+    finally:
+        solver.accept_adopted = False
+    exact = scene.sensitivity()  # factorizes at the solution now
+    assert core.factorizations == made + 1 and not solver.factorization_adopted
+    error = np.linalg.norm(adopted - exact) / np.linalg.norm(exact)
+    assert 0.0 < error < 1e-2, error
+    assert np.linalg.norm(exact - exact_before) > 0.0  # another state
+    options = solver.options
+    options.adopt_contraction = 1.0
+    with pytest.raises(ValueError, match="adopt_contraction"):
+        solver.options = options
+
+
 def test_default_scene_holds_the_bar(scene):
     scene.solve(scene.theta0)
     report = scene.validate()
@@ -487,9 +517,11 @@ def expect_iterations(r, pinned, margin):
 # (case, method): iterations measured when pinned, and the final mean error (mm) then. LM's
 # initial damping 2e-4 (was 1e-3, which held its first steps back) took Fig. 5 from 28 to 23; the
 # second-order start of each trial solve (StaticsOptions.prediction_order) to 26 and Fig. 4 from
-# 10 to 11, as cheaper iterations (equilibria that differ at the statics tolerance, so another path).
+# 10 to 11, as cheaper iterations (equilibria that differ at the statics tolerance, so another path);
+# adopting the trial's factorization at accepted steps (StaticsOptions.adopt_contraction), whose
+# Jacobian and gradient are then off by 1e-5 to 1e-3, Fig. 5 to 29 (same final error).
 PINNED_ITERATIONS = {
-    ("fig5", "gauss_newton"): (26, 0.9282),
+    ("fig5", "gauss_newton"): (29, 0.9282),
     ("fig4", "gauss_newton"): (11, 0.0),
     ("fig5", "ipopt"): (41, 0.9924),
     ("fig4", "ipopt"): (13, 0.0),
@@ -520,10 +552,13 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
 # BFGS 3.56 (64 in 18), L-BFGS 3.76 (64 in 17). Each trial solve started from the second-order
 # prediction of its equilibrium (StaticsOptions.prediction_order = 2), which most trials meet in
 # one Newton step: Fig. 5 LM 2.12 (55 in 26), Fig. 4 LM 2.64 (29 in 11), BFGS 2.56 (46 in 18),
-# L-BFGS 2.65 (45 in 17).
+# L-BFGS 2.65 (45 in 17). Levenberg-Marquardt's accepted trials keeping the factorization made
+# before their last Newton step (StaticsOptions.adopt_contraction) instead of factorizing at the
+# solution: Fig. 5 LM 1.52 (44 in 29), Fig. 4 LM 2.18 (24 in 11); the quasi-Newton methods do not
+# adopt (their secant pairs would carry its error).
 PINNED_FACTORIZATIONS_PER_ITERATION = {
-    ("fig5", "gauss_newton"): 2.12,
-    ("fig4", "gauss_newton"): 2.64,
+    ("fig5", "gauss_newton"): 1.52,
+    ("fig4", "gauss_newton"): 2.18,
     ("fig5", "bfgs"): 2.56,
     ("fig5", "lbfgs"): 2.65,
 }

@@ -395,7 +395,7 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       return_to_current(problem);
       // an unstable equilibrium counts as a failed solve (found only for a decrease: a rejected
       // trial costs no factorization at its solution)
-      const bool solved = problem.evaluate_trial(trial, &f) && (!(f < f_) || problem.finish_trial(&g));
+      const bool solved = problem.evaluate_trial(trial, &f) && (!(f < f_) || problem.finish_trial(&g, true));
       if (solved && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
         accept(problem, f, g);
@@ -463,6 +463,11 @@ OptimizationResult minimize(ReducedProblem& problem, ConstRef<VecX> theta_start,
   auto finish = [&](OptimizerStatus status, const std::string& message) {
     r.status = status;
     r.message = message;
+    if (!problem.confirm_stable()) {  // within the statics tolerance of buckling, seen only now
+      r.status = OptimizerStatus::PHYSICS_CHECK_FAILED;
+      r.message = "the final equilibrium is unstable: its exact Hessian is not positive definite" +
+                  (message.empty() ? std::string() : " (" + message + ")");
+    }
     fill_result(problem, solves0, factorizations0, clock.seconds(), r);
     return r;
   };

@@ -12,7 +12,12 @@ ReducedProblem::ReducedProblem(ShapeScene& scene, const Objective& objective)
       joint_lower_(scene.robot().lower_limits()),
       joint_upper_(scene.robot().upper_limits()),
       lower_(joint_lower_),
-      upper_(joint_upper_) {}
+      upper_(joint_upper_),
+      accepted_adopted_before_(scene.solver().accepts_adopted()) {
+  scene_.solver().set_accept_adopted(true);
+}
+
+ReducedProblem::~ReducedProblem() { scene_.solver().set_accept_adopted(accepted_adopted_before_); }
 
 void ReducedProblem::set_bounds(ConstRef<VecX> lower, ConstRef<VecX> upper) {
   PLIANT_CHECK_SIZE(lower.size(), joint_lower_.size(), "ReducedProblem.set_bounds: size of lower");
@@ -36,10 +41,20 @@ bool ReducedProblem::evaluate_trial(ConstRef<VecX> theta, double* f) {
   return true;
 }
 
-bool ReducedProblem::finish_trial(VecX* g) {
-  if (!scene_.check_stable()) return false;
+bool ReducedProblem::finish_trial(VecX* g, bool adopt) {
+  if (!scene_.check_stable(adopt)) return false;
   *g = gradient();
   return true;
+}
+
+bool ReducedProblem::confirm_stable() {
+  StaticsSolver& solver = scene_.solver();
+  if (!scene_.solved() || !solver.factorization_adopted()) return true;  // not adopted: checked exactly
+  const bool accepting = solver.accepts_adopted();
+  solver.set_accept_adopted(false);
+  const bool stable = scene_.check_stable();
+  solver.set_accept_adopted(accepting);
+  return stable;
 }
 
 double ReducedProblem::value() const { return objective_.value(scene_.positions(), scene_.theta()); }

@@ -8,9 +8,20 @@
 namespace pliant {
 
 /// Evaluates O(x(theta), theta) on a scene: each evaluation is a (warm-started) statics solve.
+///
+/// While it exists, its scene's solver accepts adopted factorizations (StaticsSolver::
+/// set_accept_adopted): a trial that finish_trial(g, true) accepts, whose last Newton step
+/// converged well, keeps the factorization made before that step for its stability, dx/dtheta,
+/// the gradient and the next trial's start, instead of factorizing at its solution
+/// (StaticsOptions::adopt_contraction). confirm_stable() checks such a state exactly (minimize's
+/// result gets that check). When the problem is gone, the scene's sensitivity() and the like
+/// factorize the exact Hessian again.
 class ReducedProblem {
  public:
   ReducedProblem(ShapeScene& scene, const Objective& objective);
+  ~ReducedProblem();
+  ReducedProblem(const ReducedProblem&) = delete;
+  ReducedProblem& operator=(const ReducedProblem&) = delete;
 
   /// Solve statics at theta and evaluate O and, when g is given, dO/dtheta = dO/dtheta|_x +
   /// (dF/dtheta)^T H^-1 dO/dx (one adjoint back-substitution). Returns false, leaving the scene
@@ -23,8 +34,18 @@ class ReducedProblem {
   /// equilibrium is stable and gives dO/dtheta. Each returns false where evaluate(theta, f, g,
   /// true) would have (statics failed, or an unstable equilibrium); the scene is then left at
   /// the trial's state, to be reset by the caller as after any rejected trial.
+  /// With `adopt`, finish_trial may certify the trial by the factorization made before its last
+  /// Newton step (see the class comment), which then also gives dx/dtheta and the gradient, both
+  /// off by about the relative change of the Hessian over that step (1e-5 to 1e-3 on the default
+  /// bar; the step, and with it the error, shrinks as the optimizer converges): for
+  /// Levenberg-Marquardt, whose model takes J and g = J^T r from the same factorization. Not for
+  /// the quasi-Newton methods, whose secant pairs are differences of gradients and Jacobians
+  /// between iterates, which such errors blur (Fig. 5, L-BFGS: 17 -> 26 iterations).
   bool evaluate_trial(ConstRef<VecX> theta, double* f);
-  bool finish_trial(VecX* g);
+  bool finish_trial(VecX* g, bool adopt = false);
+  /// Whether the current state is a stable equilibrium by its exact Hessian, factorizing it if
+  /// what is held was adopted (see the class comment): the check an optimizer's result gets.
+  bool confirm_stable();
   /// Gradient at the scene's current state (after a successful evaluate).
   VecX gradient();
   /// Stacked residuals and their theta-Jacobian (through dx/dtheta) at the current state.
@@ -55,6 +76,7 @@ class ReducedProblem {
   const Objective& objective_;
   VecX joint_lower_, joint_upper_;
   VecX lower_, upper_;
+  bool accepted_adopted_before_;  // the solver's setting, put back at the end
 };
 
 }  // namespace pliant

@@ -134,8 +134,9 @@ StaticsSummary ShapeScene::solve_trial(ConstRef<VecX> theta) {
   return solve(theta, false);
 }
 
-bool ShapeScene::check_stable() {
+bool ShapeScene::check_stable(bool adopt) {
   if (!solved_) throw std::logic_error("ShapeScene.check_stable: solve the scene first");
+  if (adopt && solver_->accepts_adopted() && solver_->adopt_factorization()) return true;
   return solver_->factorize_exact_hessian();
 }
 
@@ -385,7 +386,11 @@ MatX ShapeScene::sensitivity() {
   if (!solver_->factorize_exact_hessian())
     throw std::runtime_error("ShapeScene.sensitivity: the Hessian at the solution is not positive definite");
   StateCache& here = at_state();
-  if (here.sensitivity.size() == 0) here.sensitivity = solver_->solve_with_hessian(grips_.force_theta_jacobian());
+  // one made with an adopted factorization is not the exact one a user asks for after the run
+  if (here.sensitivity.size() == 0 || here.sensitivity_adopted != solver_->factorization_adopted()) {
+    here.sensitivity = solver_->solve_with_hessian(grips_.force_theta_jacobian());
+    here.sensitivity_adopted = solver_->factorization_adopted();
+  }
   return here.sensitivity;
 }
 
@@ -432,8 +437,9 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
     throw std::runtime_error("ShapeScene.path_derivatives: the Hessian at the solution is not positive definite");
   EquilibriumPath path;
   StateCache& here = at_state();
-  path.velocity = here.sensitivity.size() > 0 ? VecX(here.sensitivity * dtheta)
-                                              : VecX(solver_->solve_with_hessian(grips_.force_theta_jacobian() * dtheta).col(0));
+  const bool known = here.sensitivity.size() > 0 && here.sensitivity_adopted == solver_->factorization_adopted();
+  path.velocity = known ? VecX(here.sensitivity * dtheta)
+                        : VecX(solver_->solve_with_hessian(grips_.force_theta_jacobian() * dtheta).col(0));
   // the springs' targets move with theta; put them back however this ends
   struct Targets {
     GripCoupling& grips;

@@ -75,7 +75,10 @@ class ShapeScene {
   StaticsSummary solve_trial(ConstRef<VecX> theta);
   /// Factorizes the exact Hessian at the current state unless that is held; false when it is not
   /// positive definite (an unstable equilibrium, which only solve_trial leaves as the state).
-  bool check_stable();
+  /// With `adopt`, while the solver accepts adopted factorizations (an optimizer's run, see
+  /// ReducedProblem), a trial whose last Newton step converged well takes the factorization made
+  /// before that step instead (StaticsSolver::adopt_factorization): no assembly, no factorization.
+  bool check_stable(bool adopt = false);
   /// The rest state solved at theta0 (the first solve); also resets to it later.
   StaticsSummary solve_reference();
   /// Solve statics at theta with Newton started from x_guess instead of the current state, e.g.
@@ -126,7 +129,8 @@ class ShapeScene {
   /// again at the same state, the one computed there.
   MatX sensitivity();
   /// (dF/dtheta)^T H^-1 g: the theta-gradient that a force-free state adds to an objective
-  /// whose x-gradient is g (size 3n), i.e. the adjoint term of dO/dtheta. One back-substitution.
+  /// whose x-gradient is g (size 3n), i.e. the adjoint term of dO/dtheta. One back-substitution
+  /// (with an adopted factorization, see StaticsSolver::adopt_factorization, off as dx/dtheta is).
   VecX adjoint(ConstRef<VecX> g);
   /// The velocity and acceleration of the equilibrium along theta + t dtheta at t = 0, without a
   /// statics solve. Differentiating F(x(t), theta + t dtheta) = 0 twice gives H a = Phi''(0),
@@ -262,6 +266,7 @@ class ShapeScene {
     long parameters = -1;
     VecX gradient;
     MatX sensitivity;
+    bool sensitivity_adopted = false;  // from an adopted factorization (StaticsSolver::adopt_factorization)
   };
   StateCache& at_state();
   // after a solve that ended at the scene's state: the solver's last gradient is the force there

@@ -43,6 +43,8 @@ bool StaticsOptions::is_valid(std::string* why) const {
     return fail("krylov_min_cost must be >= 0 (a cost in back-substitutions)");
   if (!(krylov_tolerance > 0.0 && krylov_tolerance < 1.0)) return fail("krylov_tolerance must lie in (0, 1)");
   if (prediction_order != 1 && prediction_order != 2) return fail("prediction_order must be 1 or 2");
+  if (!(adopt_contraction >= 0.0 && adopt_contraction < 1.0))
+    return fail("adopt_contraction must lie in [0, 1) (0 never adopts)");
   return true;
 }
 
@@ -68,7 +70,7 @@ void StaticsSolver::set_options(const StaticsOptions& options) {
     linear_ = make_linear_solver(options.linear_solver);
     forget_kept();
     analyzed_version_ = -1;
-    factor_current_ = false;
+    factor_current_ = adoptable_ = false;
     chord_basis_ = false;
   }
   if (!options.keep_factorization) forget_kept();
@@ -86,6 +88,7 @@ void StaticsSolver::set_positions(ConstRef<MatX3> positions) {
 
 void StaticsSolver::moved() {
   factor_current_ = false;
+  adoptable_ = false;
   last_gradient_.resize(0);
   auto holds_x = [&](const Kept& k) {
     return k.valid && k.revision == problem_->hessian_revision() && k.x == x_;
@@ -96,6 +99,7 @@ void StaticsSolver::moved() {
     std::swap(kept_, spare_kept_);
   }
   factor_current_ = factor_exact_ = true;
+  adopted_ = kept_.adopted;
   factor_revision_ = chord_revision_ = kept_.revision;
   chord_basis_ = true;
 }
@@ -108,6 +112,7 @@ void StaticsSolver::forget_kept() {
 void StaticsSolver::keep_factorization() {
   if (!options_.keep_factorization) return;
   kept_.valid = true;
+  kept_.adopted = adopted_;
   kept_.x = x_;
   kept_.revision = factor_revision_;
 }
@@ -128,7 +133,7 @@ void StaticsSolver::set_fixed_nodes(ConstRef<VecXi> nodes, ConstRef<MatX3> posit
   for (Index k = 0; k < nodes.size(); ++k)
     for (int c = 0; c < 3; ++c) dof_fixed_[static_cast<size_t>(3 * nodes[k] + c)] = 1;
   fixed_version_ = -1;
-  factor_current_ = false;
+  factor_current_ = adoptable_ = false;
   chord_basis_ = false;  // the fixed rows of the held matrix changed
   forget_kept();
 }
@@ -187,6 +192,7 @@ bool StaticsSolver::factorize_assembled() {
     std::swap(kept_, spare_kept_);
   }
   kept_.valid = false;
+  adopted_ = adoptable_ = false;
   ++total_factorizations_;
   return linear_->factorize(problem_->assembler().matrix());
 }
@@ -274,6 +280,7 @@ StaticsSummary StaticsSolver::solve() {
   const bool reuse = options_.reuse_factorization && factor_current_ &&
                      factor_revision_ == problem_->hessian_revision();
   factor_current_ = false;
+  adoptable_ = false;
   s.tolerance = options_.relative_tolerance * problem_->reference_force();
   // no factorization at the start, but one of the exact Hessian at an earlier state: preconditioned
   // steps, else chord steps
@@ -285,6 +292,7 @@ StaticsSummary StaticsSolver::solve() {
   // the last step was a full Newton step with the exact Hessian (a basis for a final chord step),
   // or was that final chord step
   bool newton_full = false, final_chord = false;
+  bool factored_here = false;  // the factorization in use was made by this solve (at factored_x_)
 
   VecX x = x_;
   for (Index k = 0; k < fixed_nodes_.size(); ++k) x.segment<3>(3 * fixed_nodes_[k]) = fixed_positions_.row(k).transpose();
@@ -335,6 +343,8 @@ StaticsSummary StaticsSolver::solve() {
         s.message = "the Hessian is not positive definite even regularised (is the object held?)";
         break;
       }
+      factored_x_ = x;
+      factored_here = true;
       factor_exact_ = exact;
       factor_revision_ = problem_->hessian_revision();
       final_chord = false;
@@ -343,6 +353,8 @@ StaticsSummary StaticsSolver::solve() {
     if (s.residual <= s.tolerance) {
       s.status = StaticsStatus::CONVERGED;
       if (deferred) {  // what is held is an earlier iterate's: factorize_exact_hessian() makes it
+        // or adopt_factorization() takes it, if the last step was made with it and it is exact
+        adoptable_ = factored_here && (newton_full || final_chord);
         factor_exact_ = false;
         break;
       }
@@ -492,8 +504,29 @@ bool StaticsSolver::preconditioned_newton_step(const VecX& x, const VecX& g, Vec
 
 bool StaticsSolver::has_exact_factorization() const {
   // also stale when a term's Hessian-affecting parameters or the pattern changed since
-  return factor_exact_ && factor_current_ && factor_revision_ == problem_->hessian_revision() &&
-         analyzed_version_ == problem_->pattern_version();
+  return factor_exact_ && factor_current_ && (!adopted_ || accept_adopted_) &&
+         factor_revision_ == problem_->hessian_revision() && analyzed_version_ == problem_->pattern_version();
+}
+
+bool StaticsSolver::adopt_factorization() {
+  adoption_contraction_ = std::numeric_limits<double>::quiet_NaN();
+  if (!adoptable_ || factor_current_ || options_.adopt_contraction <= 0.0 ||
+      factor_revision_ != problem_->hessian_revision() || analyzed_version_ != problem_->pattern_version() ||
+      last_gradient_.size() != x_.size())
+    return false;
+  adoptable_ = false;
+  // the simplified-Newton correction at x with the held factorization, against the step that
+  // reached x from where it was made: their ratio is the contraction (Deuflhard's Theta)
+  VecX correction = linear_->solve(last_gradient_).col(0);
+  apply_fixed(correction);
+  const double step = (x_ - factored_x_).norm();
+  adoption_contraction_ = step > 0.0 ? correction.norm() / step : std::numeric_limits<double>::infinity();
+  if (!(adoption_contraction_ <= options_.adopt_contraction)) return false;
+  factor_current_ = factor_exact_ = adopted_ = true;
+  chord_basis_ = true;
+  chord_revision_ = factor_revision_;
+  keep_factorization();
+  return true;
 }
 
 bool StaticsSolver::factorize_exact_hessian() {

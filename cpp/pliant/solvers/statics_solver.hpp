@@ -7,6 +7,7 @@
 #include <pliant/solvers/statics_problem.hpp>
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -95,6 +96,17 @@ struct StaticsOptions {
   /// iteration). ShapeScene::follow's short pieces keep the first-order start. The solver itself
   /// does not read it; set it on the scene's solver (set_options) or at the scene's construction.
   int prediction_order = 2;
+  /// An optimizer's accepted trial point takes the factorization Newton made at the iterate
+  /// before its last step as its own (StaticsSolver::adopt_factorization), instead of assembling
+  /// and factorizing the Hessian at the solution, where that step converged well: the chord
+  /// correction the held factorization gives at the solution, |H0^-1 F(x)|, is at most
+  /// adopt_contraction times the last step |x - x0| (the contraction of simplified Newton,
+  /// which near a solution is about half the relative change of the Hessian along the step).
+  /// Measured on the default bar's Fig. 5 trials: 1e-6 to 3e-3, dx/dtheta then off by 1e-5 to
+  /// 1e-3 relative. Levenberg-Marquardt adopts (ReducedProblem::finish_trial): Fig. 5 2.12 ->
+  /// 1.52 factorizations per iteration, a 2 cm re-target 1.73 -> 1.00, Fig. 4 2.64 -> 2.18.
+  /// 0 never adopts.
+  double adopt_contraction = 0.05;
   /// @returns false and fills *why when an option is out of range.
   bool is_valid(std::string* why) const;
 };
@@ -173,6 +185,23 @@ class StaticsSolver {
   /// factorize_exact_hessian() says it is not (the sensitivity and the adjoint call it).
   void set_defer_final_factorization(bool defer) { defer_final_ = defer; }
   bool defers_final_factorization() const { return defer_final_; }
+  /// After a deferred converged solve (set_defer_final_factorization) whose last step was taken
+  /// with a factorization of the exact Hessian at the iterate x0 before it: take that
+  /// factorization as the one at positions() when the chord correction there is small,
+  /// |H(x0)^-1 F(x)| <= StaticsOptions::adopt_contraction |x - x0|. It then stands for the
+  /// Hessian at the solution, as the last iterate's stiffness does in incremental FE codes: its
+  /// positive definiteness for the equilibrium's stability, its back-substitutions for dx/dtheta.
+  /// One back-substitution; no assembly, no factorization. @returns whether it was adopted.
+  bool adopt_factorization();
+  /// The contraction the last adopt_factorization call measured (NaN if it had nothing to adopt).
+  double last_adoption_contraction() const { return adoption_contraction_; }
+  /// While set (an optimizer's run, see ReducedProblem), an adopted factorization counts as the
+  /// exact one at its state; otherwise has_exact_factorization() is false for it, and
+  /// factorize_exact_hessian() makes the exact one.
+  void set_accept_adopted(bool accept) { accept_adopted_ = accept; }
+  bool accepts_adopted() const { return accept_adopted_; }
+  /// The held factorization was adopted (not made at positions()).
+  bool factorization_adopted() const { return adopted_ && factor_current_; }
   StaticsProblem& problem() { return *problem_; }
   const StaticsProblem& problem() const { return *problem_; }
   const LinearSolver& linear_solver() const { return *linear_; }
@@ -229,6 +258,13 @@ class StaticsSolver {
   std::uint64_t factor_revision_ = 0;
   bool factor_exact_ = false;
   bool defer_final_ = false;  // see set_defer_final_factorization
+  bool accept_adopted_ = false;  // see set_accept_adopted
+  bool adopted_ = false;         // linear_ holds an adopted factorization (see adopt_factorization)
+  // the last solve converged deferred, its last step taken with the exact factorization made at
+  // factored_x_, which linear_ still holds
+  bool adoptable_ = false;
+  VecX factored_x_;  // where the last factorization of a solve's iterate was made
+  double adoption_contraction_ = std::numeric_limits<double>::quiet_NaN();
   // the held factorization is of the exact Hessian at some earlier state, with today's pattern,
   // fixed nodes and Hessian-affecting parameters: a basis for chord steps
   bool chord_basis_ = false;
@@ -237,6 +273,7 @@ class StaticsSolver {
   // StaticsOptions::keep_factorization: which state's exact Hessian a factor holds, if kept
   struct Kept {
     bool valid = false;
+    bool adopted = false;  // see adopt_factorization
     VecX x;
     std::uint64_t revision = 0;
   };

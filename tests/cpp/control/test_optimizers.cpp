@@ -114,6 +114,83 @@ TEST(ReducedProblem, RejectedTrialLeavesTheCurrentFactorizationForTheNext) {
   EXPECT_EQ(b.scene->positions(), a.scene->positions());
 }
 
+// While a reduced problem exists its scene's solver accepts adopted factorizations; nested
+// problems (Ipopt's cost problem inside minimize) leave it as they found it.
+TEST(ReducedProblem, AcceptsAdoptedFactorizationsWhileItLives) {
+  ReachableTargets t;
+  EXPECT_FALSE(t.scene->solver().accepts_adopted());
+  {
+    ReducedProblem outer(*t.scene, t.objective);
+    EXPECT_TRUE(t.scene->solver().accepts_adopted());
+    { ReducedProblem inner(*t.scene, t.objective); }
+    EXPECT_TRUE(t.scene->solver().accepts_adopted());
+  }
+  EXPECT_FALSE(t.scene->solver().accepts_adopted());
+}
+
+// A trial finished with `adopt` keeps the factorization Newton made at its start: no
+// factorization at its solution, the same equilibrium, a gradient within the Hessian's change
+// over the last step; confirm_stable() then makes and checks the exact one.
+TEST(ReducedProblem, AnAdoptedTrialCostsNoFactorizationAtItsSolution) {
+  ReachableTargets a, b;
+  ReducedProblem whole(*a.scene, a.objective), parts(*b.scene, b.objective);
+  const VecX theta = 0.5 * kTrue;
+  double f_whole = 0.0, f_parts = 0.0;
+  VecX g_whole, g_parts;
+  const long fa = a.scene->factorizations(), fb = b.scene->factorizations();
+  ASSERT_TRUE(whole.evaluate(theta, &f_whole, &g_whole, true));
+  ASSERT_TRUE(parts.evaluate_trial(theta, &f_parts));
+  ASSERT_TRUE(parts.finish_trial(&g_parts, true));
+  EXPECT_TRUE(b.scene->solver().factorization_adopted());
+  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa - 1);
+  EXPECT_EQ(f_parts, f_whole);
+  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+  const double error = (g_parts - g_whole).norm() / g_whole.norm();
+  EXPECT_GT(error, 0.0);
+  EXPECT_LT(error, 1e-3);
+  // dx/dtheta from the adopted factorization, remembered as such: not the exact one asked for later
+  const MatX S_exact = a.scene->sensitivity(), S_adopted = b.scene->sensitivity();
+  EXPECT_GT((S_adopted - S_exact).norm(), 0.0);
+  EXPECT_LT((S_adopted - S_exact).norm(), 1e-2 * S_exact.norm());
+  const long before = b.scene->factorizations();
+  EXPECT_TRUE(parts.confirm_stable());
+  EXPECT_EQ(b.scene->factorizations(), before + 1);
+  EXPECT_FALSE(b.scene->solver().factorization_adopted());
+  EXPECT_TRUE(parts.confirm_stable());  // exact now: nothing more to do
+  EXPECT_EQ(b.scene->factorizations(), before + 1);
+  EXPECT_LT((parts.gradient() - g_whole).norm(), 1e-9 * g_whole.norm());
+  EXPECT_LT((b.scene->sensitivity() - S_exact).norm(), 1e-9 * S_exact.norm());
+}
+
+// Levenberg-Marquardt adopts its accepted trials' factorizations: fewer factorizations, the same
+// result, and the scene left with the exact factorization at it (checked stable), as without.
+TEST(Optimizers, LevenbergMarquardtAdoptsAndEndsOnTheExactFactorization) {
+  auto solve_with = [](double contraction) {
+    ReachableTargets t;
+    StaticsOptions options = t.scene->solver().options();
+    options.adopt_contraction = contraction;
+    t.scene->solver().set_options(options);
+    OptimizerOptions o;
+    o.method = OptimizerMethod::GAUSS_NEWTON;
+    o.error_tolerance = 1e-7;
+    OptimizationResult r;
+    {
+      ReducedProblem problem(*t.scene, t.objective);
+      r = minimize(problem, VecX::Zero(4), o);
+      EXPECT_FALSE(t.scene->solver().factorization_adopted());
+      EXPECT_TRUE(t.scene->solver().has_exact_factorization());
+    }
+    EXPECT_TRUE(t.scene->solver().has_exact_factorization());
+    return r;
+  };
+  const OptimizationResult off = solve_with(0.0), on = solve_with(StaticsOptions{}.adopt_contraction);
+  ASSERT_EQ(off.status, OptimizerStatus::CONVERGED) << off.brief_report();
+  ASSERT_EQ(on.status, OptimizerStatus::CONVERGED) << on.brief_report();
+  EXPECT_LT(on.factorizations, off.factorizations);
+  EXPECT_LT((on.theta - off.theta).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_LT(on.mean_error, 1e-7);
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
                          ::testing::Values(OptimizerMethod::BFGS, OptimizerMethod::LBFGS, OptimizerMethod::GAUSS_NEWTON,
                                            OptimizerMethod::IPOPT),

@@ -159,6 +159,8 @@ TEST(StabilityMargin, VanishesAtTheEulerBucklingLoadOfAClampedColumn) {
   EXPECT_EQ(deferred.status, StaticsStatus::CONVERGED);
   EXPECT_EQ((c.solver->positions() - unstable).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_FALSE(c.solver->has_exact_factorization());
+  // nor can its Newton factorizations, of an indefinite Hessian, stand in for the solution's
+  EXPECT_FALSE(c.solver->adopt_factorization());
   EXPECT_FALSE(c.solver->factorize_exact_hessian());
 }
 

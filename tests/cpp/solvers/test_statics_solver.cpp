@@ -330,6 +330,114 @@ TEST(StaticsSolver, DeferredSolveThatStartsConvergedFactorizesNothing) {
             1e-12 * other.solve_with_hessian(rhs).cwiseAbs().maxCoeff());
 }
 
+// An optimizer's accepted trial: a deferred solve from a start near the equilibrium (a
+// prediction) converges with the factorization made at its start; adopting it costs one
+// back-substitution and stands in for the solution's within the contraction it measured.
+struct NearStartTrial {
+  BarScene scene{{10, 2, 2}}, exact_scene{{10, 2, 2}};
+  StaticsSolver solver{scene.problem}, exact{exact_scene.problem};
+  StaticsSummary trial;
+  explicit NearStartTrial(double offset = 5e-6, const StaticsOptions& options = {}) {
+    solver.set_options(options);
+    MatX3 lifted = scene.anchor_rest;
+    lifted.col(2).array() += 0.01;
+    for (BarScene* s : {&scene, &exact_scene}) s->anchors->set_targets(lifted);
+    EXPECT_TRUE(exact.solve().converged());
+    VecX start = exact.positions();
+    for (Index i = 0; i < start.size(); ++i) start[i] += offset * std::sin(0.7 * static_cast<double>(i));
+    solver.set_defer_final_factorization(true);
+    trial = solver.solve(as_positions(start));
+    solver.set_defer_final_factorization(false);
+  }
+};
+
+TEST(StaticsSolver, AdoptedFactorizationStandsInForTheSolutionsAfterAContractingStep) {
+  NearStartTrial t;
+  ASSERT_TRUE(t.trial.converged()) << t.trial.brief_report();
+  ASSERT_EQ(t.trial.factorizations, 1);
+  EXPECT_FALSE(t.solver.has_exact_factorization());
+  const long before = t.solver.total_factorizations();
+  ASSERT_TRUE(t.solver.adopt_factorization());
+  EXPECT_EQ(t.solver.total_factorizations(), before);
+  const double theta = t.solver.last_adoption_contraction();
+  EXPECT_GT(theta, 0.0);
+  EXPECT_LE(theta, StaticsOptions{}.adopt_contraction);
+  EXPECT_TRUE(t.solver.factorization_adopted());
+  // it counts as exact only while the solver accepts adopted factorizations (an optimizer's run)
+  EXPECT_FALSE(t.solver.has_exact_factorization());
+  t.solver.set_accept_adopted(true);
+  EXPECT_TRUE(t.solver.has_exact_factorization());
+  EXPECT_TRUE(t.solver.factorize_exact_hessian());
+  EXPECT_EQ(t.solver.total_factorizations(), before);
+  // its solves are those of the Hessian a step away: close to the exact ones, not equal
+  const MatX rhs = MatX::Random(t.scene.problem->num_dofs(), 3);
+  const MatX adopted = t.solver.solve_with_hessian(rhs), exact = t.exact.solve_with_hessian(rhs);
+  const double error = (adopted - exact).norm() / exact.norm();
+  EXPECT_GT(error, 0.0);
+  EXPECT_LT(error, 1e-3);
+  // nothing more to adopt; outside the run the exact factorization is made on demand
+  EXPECT_FALSE(t.solver.adopt_factorization());
+  EXPECT_TRUE(std::isnan(t.solver.last_adoption_contraction()));
+  t.solver.set_accept_adopted(false);
+  ASSERT_TRUE(t.solver.factorize_exact_hessian());
+  EXPECT_EQ(t.solver.total_factorizations(), before + 1);
+  EXPECT_FALSE(t.solver.factorization_adopted());
+  // the two solves end within the force tolerance of each other: their exact Hessians differ by that
+  const double exact_error = (t.solver.solve_with_hessian(rhs) - exact).norm() / exact.norm();
+  EXPECT_LT(exact_error, 0.01 * error) << exact_error << " " << error;
+}
+
+TEST(StaticsSolver, AdoptionIsRefusedWhereItCannotStandIn) {
+  {  // the step did not contract enough for the threshold
+    StaticsOptions strict;
+    strict.adopt_contraction = 1e-14;
+    NearStartTrial t(5e-6, strict);
+    ASSERT_TRUE(t.trial.converged());
+    EXPECT_FALSE(t.solver.adopt_factorization());
+    EXPECT_GT(t.solver.last_adoption_contraction(), strict.adopt_contraction);  // measured, then refused
+    EXPECT_FALSE(t.solver.factorization_adopted());
+  }
+  {  // switched off
+    StaticsOptions off;
+    off.adopt_contraction = 0.0;
+    NearStartTrial t(5e-6, off);
+    ASSERT_TRUE(t.trial.converged());
+    EXPECT_FALSE(t.solver.adopt_factorization());
+  }
+  {  // moved since: the factorization is no longer the last step's
+    NearStartTrial t;
+    ASSERT_TRUE(t.trial.converged());
+    t.solver.set_positions(as_positions(t.exact.positions()));
+    EXPECT_FALSE(t.solver.adopt_factorization());
+  }
+  {  // a solve that factorized at its solution has nothing to adopt
+    NearStartTrial t;
+    ASSERT_TRUE(t.trial.converged());
+    ASSERT_TRUE(t.solver.factorize_exact_hessian());
+    EXPECT_FALSE(t.solver.adopt_factorization());
+    EXPECT_FALSE(t.solver.factorization_adopted());
+  }
+}
+
+TEST(StaticsSolver, AnAdoptedFactorizationIsKeptWithWhatItIs) {
+  // a rejected trial returns to an adopted state: its factorization comes back, still adopted
+  NearStartTrial t;
+  ASSERT_TRUE(t.trial.converged());
+  ASSERT_TRUE(t.solver.adopt_factorization());
+  const VecX adopted_at = t.solver.positions();
+  const long before = t.solver.total_factorizations();
+  MatX3 other = as_positions(adopted_at);
+  other.col(2).array() += 1e-4;
+  t.solver.set_positions(other);
+  ASSERT_TRUE(t.solver.solve().converged());
+  t.solver.set_positions(as_positions(adopted_at));
+  EXPECT_TRUE(t.solver.factorization_adopted());
+  EXPECT_FALSE(t.solver.has_exact_factorization());
+  t.solver.set_accept_adopted(true);
+  EXPECT_TRUE(t.solver.has_exact_factorization());
+  EXPECT_GT(t.solver.total_factorizations(), before);  // the other solve's
+}
+
 TEST(StaticsSolver, KeptFactorizationIsTakenBackOnReturningToItsState) {
   // an optimizer's rejected trial: solve elsewhere, then go back to the earlier equilibrium,
   // with each linear solver (CHOLMOD copies its factor, Eigen analyses again)
@@ -503,6 +611,9 @@ TEST(StaticsSolver, OptionsAreValidated) {
       [](StaticsOptions& o) { o.krylov_min_cost = std::numeric_limits<double>::quiet_NaN(); },
       [](StaticsOptions& o) { o.prediction_order = 0; },
       [](StaticsOptions& o) { o.prediction_order = 3; },
+      [](StaticsOptions& o) { o.adopt_contraction = -0.1; },
+      [](StaticsOptions& o) { o.adopt_contraction = 1.0; },
+      [](StaticsOptions& o) { o.adopt_contraction = std::numeric_limits<double>::quiet_NaN(); },
   };
   for (const auto& make_bad : bad) {
     opt = StaticsOptions{};
