@@ -587,6 +587,8 @@ void InteractiveController::run() {
     bool margin_due = true;
     auto path_time = [&] { return static_cast<double>(runner.cycles()) * dt; };
 
+    // adopted factorizations certify the optimizer's trials (ReducedProblem); what is published
+    // is solved on path_scene_, whose solver never accepts them: every piece checked exactly
     ReducedProblem problem(*scene_, objective_);
     auto opt = make_theta_optimizer(options_.optimizer);
     bool started = false;

@@ -47,9 +47,9 @@ struct OptimizerOptions {
 };
 
 /// PHYSICS_CHECK_FAILED: the optimizer converged, but the state fails the physics check a caller
-/// made of it (pliant.scenes.Scene.validate: grips slipping, a limit or a collision violated), or
-/// minimize's own: the exact Hessian at the final state is not positive definite (its accepted
-/// trial was certified by an adopted factorization, see ReducedProblem).
+/// made of it (pliant.scenes.Scene.validate: grips slipping, a limit or a collision violated); or,
+/// whatever the optimizer's status, minimize's own: the exact Hessian at the final state is not
+/// positive definite (its accepted trial was certified by an adopted factorization, see ReducedProblem).
 enum class OptimizerStatus {
   CONVERGED,
   MAX_ITERATIONS,

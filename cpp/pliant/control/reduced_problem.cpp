@@ -48,13 +48,16 @@ bool ReducedProblem::finish_trial(VecX* g, bool adopt) {
 }
 
 bool ReducedProblem::confirm_stable() {
-  StaticsSolver& solver = scene_.solver();
-  if (!scene_.solved() || !solver.factorization_adopted()) return true;  // not adopted: checked exactly
-  const bool accepting = solver.accepts_adopted();
-  solver.set_accept_adopted(false);
-  const bool stable = scene_.check_stable();
-  solver.set_accept_adopted(accepting);
-  return stable;
+  if (!scene_.solved()) return true;
+  // whether or not the adopted factorization is still held (a rejected trial's return may have
+  // dropped it): nothing to do where the exact one is held, one factorization where none is
+  struct Exact {
+    StaticsSolver& solver;
+    const bool accepting = solver.accepts_adopted();
+    explicit Exact(StaticsSolver& s) : solver(s) { solver.set_accept_adopted(false); }
+    ~Exact() { solver.set_accept_adopted(accepting); }
+  } exact{scene_.solver()};
+  return scene_.check_stable();
 }
 
 double ReducedProblem::value() const { return objective_.value(scene_.positions(), scene_.theta()); }

@@ -15,7 +15,8 @@ namespace pliant {
 /// the gradient and the next trial's start, instead of factorizing at its solution
 /// (StaticsOptions::adopt_contraction). confirm_stable() checks such a state exactly (minimize's
 /// result gets that check). When the problem is gone, the scene's sensitivity() and the like
-/// factorize the exact Hessian again.
+/// factorize the exact Hessian again. Problems on one scene must end in the reverse order of
+/// their creation (as scoped objects do): each puts back the setting it found.
 class ReducedProblem {
  public:
   ReducedProblem(ShapeScene& scene, const Objective& objective);
@@ -43,8 +44,8 @@ class ReducedProblem {
   /// between iterates, which such errors blur (Fig. 5, L-BFGS: 17 -> 26 iterations).
   bool evaluate_trial(ConstRef<VecX> theta, double* f);
   bool finish_trial(VecX* g, bool adopt = false);
-  /// Whether the current state is a stable equilibrium by its exact Hessian, factorizing it if
-  /// what is held was adopted (see the class comment): the check an optimizer's result gets.
+  /// Whether the current state is a stable equilibrium by its exact Hessian, factorizing it
+  /// unless that is held (see the class comment): the check an optimizer's result gets.
   bool confirm_stable();
   /// Gradient at the scene's current state (after a successful evaluate).
   VecX gradient();

@@ -387,7 +387,7 @@ MatX ShapeScene::sensitivity() {
     throw std::runtime_error("ShapeScene.sensitivity: the Hessian at the solution is not positive definite");
   StateCache& here = at_state();
   // one made with an adopted factorization is not the exact one a user asks for after the run
-  if (here.sensitivity.size() == 0 || here.sensitivity_adopted != solver_->factorization_adopted()) {
+  if (!here.sensitivity_usable(solver_->factorization_adopted())) {
     here.sensitivity = solver_->solve_with_hessian(grips_.force_theta_jacobian());
     here.sensitivity_adopted = solver_->factorization_adopted();
   }
@@ -437,9 +437,9 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
     throw std::runtime_error("ShapeScene.path_derivatives: the Hessian at the solution is not positive definite");
   EquilibriumPath path;
   StateCache& here = at_state();
-  const bool known = here.sensitivity.size() > 0 && here.sensitivity_adopted == solver_->factorization_adopted();
-  path.velocity = known ? VecX(here.sensitivity * dtheta)
-                        : VecX(solver_->solve_with_hessian(grips_.force_theta_jacobian() * dtheta).col(0));
+  path.velocity = here.sensitivity_usable(solver_->factorization_adopted())
+                      ? VecX(here.sensitivity * dtheta)
+                      : VecX(solver_->solve_with_hessian(grips_.force_theta_jacobian() * dtheta).col(0));
   // the springs' targets move with theta; put them back however this ends
   struct Targets {
     GripCoupling& grips;

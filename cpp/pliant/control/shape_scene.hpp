@@ -267,6 +267,10 @@ class ShapeScene {
     VecX gradient;
     MatX sensitivity;
     bool sensitivity_adopted = false;  // from an adopted factorization (StaticsSolver::adopt_factorization)
+    // an exact dx/dtheta serves anyone; one from an adopted factorization only while that is held
+    bool sensitivity_usable(bool adopted_held) const {
+      return sensitivity.size() > 0 && (!sensitivity_adopted || adopted_held);
+    }
   };
   StateCache& at_state();
   // after a solve that ended at the scene's state: the solver's last gradient is the force there

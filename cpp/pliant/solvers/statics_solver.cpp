@@ -358,8 +358,9 @@ StaticsSummary StaticsSolver::solve() {
         factor_exact_ = false;
         break;
       }
-      // converged by chord or preconditioned steps: the held factorization is from elsewhere
-      if (borrowed) factor_exact_ = false;
+      // converged by chord or preconditioned steps: the held factorization is from elsewhere; or
+      // at the start, with an adopted one nobody accepts now: the exact one decides stability
+      if (borrowed || (adopted_ && !accept_adopted_)) factor_exact_ = false;
       if (!factor_exact_) {
         // balanced forces, but is it a minimum? Only if the exact Hessian is positive definite
         ScopedTimer t(s.factorization_seconds);

@@ -96,12 +96,13 @@ struct StaticsOptions {
   /// iteration). ShapeScene::follow's short pieces keep the first-order start. The solver itself
   /// does not read it; set it on the scene's solver (set_options) or at the scene's construction.
   int prediction_order = 2;
-  /// An optimizer's accepted trial point takes the factorization Newton made at the iterate
+  /// An optimizer's accepted trial point takes the factorization Newton made at an iterate x0
   /// before its last step as its own (StaticsSolver::adopt_factorization), instead of assembling
-  /// and factorizing the Hessian at the solution, where that step converged well: the chord
+  /// and factorizing the Hessian at the solution, where the steps since converged well: the chord
   /// correction the held factorization gives at the solution, |H0^-1 F(x)|, is at most
-  /// adopt_contraction times the last step |x - x0| (the contraction of simplified Newton,
-  /// which near a solution is about half the relative change of the Hessian along the step).
+  /// adopt_contraction times |x - x0| (x0 is the iterate before the last step, or two before
+  /// when the last was a final chord step; the ratio is the contraction of simplified Newton,
+  /// which near a solution is about half the relative change of the Hessian from x0 to x).
   /// Measured on the default bar's Fig. 5 trials: 1e-6 to 3e-3, dx/dtheta then off by 1e-5 to
   /// 1e-3 relative. Levenberg-Marquardt adopts (ReducedProblem::finish_trial): Fig. 5 2.12 ->
   /// 1.52 factorizations per iteration, a 2 cm re-target 1.73 -> 1.00, Fig. 4 2.64 -> 2.18.
@@ -186,7 +187,7 @@ class StaticsSolver {
   void set_defer_final_factorization(bool defer) { defer_final_ = defer; }
   bool defers_final_factorization() const { return defer_final_; }
   /// After a deferred converged solve (set_defer_final_factorization) whose last step was taken
-  /// with a factorization of the exact Hessian at the iterate x0 before it: take that
+  /// with a factorization of the exact Hessian made by that solve at an iterate x0: take that
   /// factorization as the one at positions() when the chord correction there is small,
   /// |H(x0)^-1 F(x)| <= StaticsOptions::adopt_contraction |x - x0|. It then stands for the
   /// Hessian at the solution, as the last iterate's stiffness does in incremental FE codes: its
@@ -214,13 +215,16 @@ class StaticsSolver {
   /// a caller that changed a term since (moved anchor targets, a material) must not use it.
   const VecX& last_gradient() const { return last_gradient_; }
   /// Whether the held factorization is of the exact Hessian at positions() (true after a
-  /// converged solve whose last iterate did not need projection or regularisation).
+  /// converged solve whose last iterate did not need projection or regularisation), or an
+  /// adopted one while the solver accepts those (set_accept_adopted).
   bool has_exact_factorization() const;
   /// Make sure the exact Hessian at positions() is factorized (assembling and factorizing only
-  /// when it is not already). @returns false when it is not positive definite.
+  /// when it is not already; an adopted one is enough while accepted). @returns false when it is
+  /// not positive definite.
   bool factorize_exact_hessian();
-  /// Solve H y = rhs (rhs 3n x k) with the factorization at positions(); rows of fixed nodes are
-  /// zero in the result. @pre has_exact_factorization() or factorize_exact_hessian() succeeded.
+  /// Solve H y = rhs (rhs 3n x k) with the factorization at positions() (an adopted one, if that
+  /// is what is held); rows of fixed nodes are zero in the result. @pre has_exact_factorization()
+  /// or factorize_exact_hessian() succeeded.
   MatX solve_with_hessian(ConstRef<MatX> rhs) const;
   /// The last assembled Hessian (upper triangle, fixed-node rows and columns replaced by identity):
   /// that of the last factorization, except after preconditioned steps of a solve that did not

@@ -162,6 +162,31 @@ TEST(ReducedProblem, AnAdoptedTrialCostsNoFactorizationAtItsSolution) {
   EXPECT_LT((b.scene->sensitivity() - S_exact).norm(), 1e-9 * S_exact.norm());
 }
 
+// confirm_stable() checks exactly whatever is held: also where a rejected trial's return has
+// dropped the adopted factorization (nothing kept), so no state is left certified by adoption alone.
+TEST(ReducedProblem, ConfirmStableChecksAStateWhoseAdoptedFactorizationWasDropped) {
+  ReachableTargets t;
+  StaticsOptions options = t.scene->solver().options();
+  options.keep_factorization = false;
+  t.scene->solver().set_options(options);
+  ReducedProblem problem(*t.scene, t.objective);
+  double f = 0.0, f_other = 0.0;
+  VecX g;
+  ASSERT_TRUE(problem.evaluate_trial(0.5 * kTrue, &f));
+  ASSERT_TRUE(problem.finish_trial(&g, true));
+  ASSERT_TRUE(t.scene->solver().factorization_adopted());
+  const VecX theta = t.scene->theta(), x = t.scene->positions();
+  ASSERT_TRUE(problem.evaluate_trial(0.6 * kTrue, &f_other));  // rejected: back to the accepted state
+  t.scene->set_state(theta, x);
+  EXPECT_FALSE(t.scene->solver().factorization_adopted());
+  EXPECT_FALSE(t.scene->solver().has_exact_factorization());
+  const long before = t.scene->factorizations();
+  EXPECT_TRUE(problem.confirm_stable());
+  EXPECT_EQ(t.scene->factorizations(), before + 1);
+  EXPECT_TRUE(t.scene->solver().has_exact_factorization());
+  EXPECT_TRUE(t.scene->solver().accepts_adopted());  // the problem's setting is back
+}
+
 // Levenberg-Marquardt adopts its accepted trials' factorizations: fewer factorizations, the same
 // result, and the scene left with the exact factorization at it (checked stable), as without.
 TEST(Optimizers, LevenbergMarquardtAdoptsAndEndsOnTheExactFactorization) {

@@ -161,6 +161,7 @@ TEST(StabilityMargin, VanishesAtTheEulerBucklingLoadOfAClampedColumn) {
   EXPECT_FALSE(c.solver->has_exact_factorization());
   // nor can its Newton factorizations, of an indefinite Hessian, stand in for the solution's
   EXPECT_FALSE(c.solver->adopt_factorization());
+  EXPECT_TRUE(std::isnan(c.solver->last_adoption_contraction()));  // refused before measuring
   EXPECT_FALSE(c.solver->factorize_exact_hessian());
 }
 

@@ -417,6 +417,67 @@ TEST(StaticsSolver, AdoptionIsRefusedWhereItCannotStandIn) {
     EXPECT_FALSE(t.solver.adopt_factorization());
     EXPECT_FALSE(t.solver.factorization_adopted());
   }
+  {  // other fixed nodes: the held matrix has other identity rows
+    NearStartTrial t;
+    ASSERT_TRUE(t.trial.converged());
+    const VecXi node = (VecXi(1) << 3).finished();
+    t.solver.set_fixed_nodes(node, as_positions(t.solver.positions()).row(3));
+    EXPECT_FALSE(t.solver.adopt_factorization());
+  }
+  {  // another linear solver: the factor is gone
+    NearStartTrial t;
+    ASSERT_TRUE(t.trial.converged());
+    StaticsOptions eigen = t.solver.options();
+    eigen.linear_solver = "eigen";
+    t.solver.set_options(eigen);
+    EXPECT_FALSE(t.solver.adopt_factorization());
+  }
+  {  // a stiffer grip: the Hessian factorized is no longer this problem's
+    NearStartTrial t;
+    ASSERT_TRUE(t.trial.converged());
+    t.scene.anchors->set_stiffness(2.0 * t.scene.anchors->stiffness());
+    EXPECT_FALSE(t.solver.adopt_factorization());
+  }
+}
+
+TEST(StaticsSolver, AdoptionAfterAFinalChordStepMeasuresFromWhereTheFactorizationWasMade) {
+  // a Newton step and a final chord step with its factorization: the iterate it was made at is
+  // two steps back, and the contraction is measured against both steps together
+  for (double offset : {5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4}) {
+    NearStartTrial t(offset);
+    ASSERT_TRUE(t.trial.converged()) << t.trial.brief_report();
+    if (t.trial.factorizations != 1 || t.trial.chord_steps != 1) continue;
+    ASSERT_EQ(t.trial.iterations, 2);
+    ASSERT_TRUE(t.solver.adopt_factorization()) << t.solver.last_adoption_contraction();
+    t.solver.set_accept_adopted(true);
+    const MatX rhs = MatX::Random(t.scene.problem->num_dofs(), 2);
+    const MatX exact = t.exact.solve_with_hessian(rhs);
+    EXPECT_LT((t.solver.solve_with_hessian(rhs) - exact).norm(), 1e-3 * exact.norm());
+    return;
+  }
+  FAIL() << "no start offset gave one Newton step and one final chord step";
+}
+
+TEST(StaticsSolver, AnAdoptedFactorizationCertifiesNoSolveOutsideARun) {
+  // back at the adopted state with adoption no longer accepted, a solve that starts converged
+  // makes the exact factorization before it says CONVERGED (a stable equilibrium)
+  NearStartTrial t;
+  ASSERT_TRUE(t.trial.converged());
+  ASSERT_TRUE(t.solver.adopt_factorization());
+  const StaticsSummary s = t.solver.solve();
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_EQ(s.iterations, 0);
+  EXPECT_EQ(s.factorizations, 1);
+  EXPECT_FALSE(t.solver.factorization_adopted());
+  EXPECT_TRUE(t.solver.has_exact_factorization());
+  // while accepted, the same solve costs nothing
+  NearStartTrial u;
+  ASSERT_TRUE(u.solver.adopt_factorization());
+  u.solver.set_accept_adopted(true);
+  const StaticsSummary r = u.solver.solve();
+  ASSERT_TRUE(r.converged());
+  EXPECT_EQ(r.factorizations, 0);
+  EXPECT_TRUE(u.solver.factorization_adopted());
 }
 
 TEST(StaticsSolver, AnAdoptedFactorizationIsKeptWithWhatItIs) {
