@@ -186,9 +186,16 @@ VecX ShapeScene::predicted_equilibrium(const VecX& theta) {
   return first_order_prediction(theta);
 }
 
-VecX ShapeScene::first_order_prediction(const VecX& theta) const {
+VecX ShapeScene::first_order_prediction(const VecX& theta) const { return x_ + equilibrium_velocity(theta - theta_); }
+
+VecX ShapeScene::equilibrium_velocity(const VecX& dtheta) const {
   // dx = H^-1 dF/dtheta dtheta with the factorization held at the current state
-  return x_ + solver_->solve_with_hessian(grips_.force_theta_jacobian() * (theta - theta_)).col(0);
+  return solver_->solve_with_hessian(grips_.force_theta_jacobian() * dtheta).col(0);
+}
+
+void ShapeScene::require_factorization(const char* who) {
+  if (!solver_->factorize_exact_hessian())
+    throw std::runtime_error(std::string(who) + ": the Hessian at the solution is not positive definite");
 }
 
 void ShapeScene::set_state(ConstRef<VecX> theta, ConstRef<VecX> x) {
@@ -383,8 +390,7 @@ std::unique_ptr<ShapeScene> ShapeScene::twin() const {
 
 MatX ShapeScene::sensitivity() {
   if (!solved_) throw std::logic_error("ShapeScene.sensitivity: solve the scene first");
-  if (!solver_->factorize_exact_hessian())
-    throw std::runtime_error("ShapeScene.sensitivity: the Hessian at the solution is not positive definite");
+  require_factorization("ShapeScene.sensitivity");
   StateCache& here = at_state();
   // one made with an adopted factorization is not the exact one a user asks for after the run
   if (!here.sensitivity_usable(solver_->factorization_adopted())) {
@@ -422,8 +428,7 @@ void ShapeScene::remember_solver_gradient() {
 VecX ShapeScene::adjoint(ConstRef<VecX> g) {
   PLIANT_CHECK_SIZE(g.size(), 3 * mesh_->num_nodes(), "ShapeScene.adjoint: size of g");
   if (!solved_) throw std::logic_error("ShapeScene.adjoint: solve the scene first");
-  if (!solver_->factorize_exact_hessian())
-    throw std::runtime_error("ShapeScene.adjoint: the Hessian at the solution is not positive definite");
+  require_factorization("ShapeScene.adjoint");
   const VecX lambda = solver_->solve_with_hessian(g).col(0);
   return grips_.force_theta_jacobian_transpose_times(lambda);
 }
@@ -433,13 +438,11 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
   if (!dtheta.allFinite()) throw_invalid("ShapeScene.path_derivatives: dtheta is not finite");
   if (!(h > 0.0) || !std::isfinite(h)) throw_invalid("ShapeScene.path_derivatives: h must be positive and finite");
   if (!solved_) throw std::logic_error("ShapeScene.path_derivatives: solve the scene first");
-  if (!solver_->factorize_exact_hessian())
-    throw std::runtime_error("ShapeScene.path_derivatives: the Hessian at the solution is not positive definite");
+  require_factorization("ShapeScene.path_derivatives");
   EquilibriumPath path;
   StateCache& here = at_state();
-  path.velocity = here.sensitivity_usable(solver_->factorization_adopted())
-                      ? VecX(here.sensitivity * dtheta)
-                      : VecX(solver_->solve_with_hessian(grips_.force_theta_jacobian() * dtheta).col(0));
+  path.velocity = here.sensitivity_usable(solver_->factorization_adopted()) ? VecX(here.sensitivity * dtheta)
+                                                                            : equilibrium_velocity(dtheta);
   // the springs' targets move with theta; put them back however this ends
   struct Targets {
     GripCoupling& grips;
@@ -566,8 +569,7 @@ MatX ShapeScene::parameter_force_jacobian() {
 MatX ShapeScene::parameter_sensitivity() {
   if (!solved_) throw std::logic_error("ShapeScene.parameter_sensitivity: solve the scene first");
   ensure_built();
-  if (!solver_->factorize_exact_hessian())
-    throw std::runtime_error("ShapeScene.parameter_sensitivity: the Hessian at the solution is not positive definite");
+  require_factorization("ShapeScene.parameter_sensitivity");
   return solver_->solve_with_hessian(parameter_force_jacobian());
 }
 

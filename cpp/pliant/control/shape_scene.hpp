@@ -228,6 +228,11 @@ class ShapeScene {
   VecX predicted_equilibrium(const VecX& theta);
   /// x + (dx/dtheta)(theta - theta_). @pre the exact factorization at the current state is held.
   VecX first_order_prediction(const VecX& theta) const;
+  /// (dx/dtheta) dtheta by one back-substitution. @pre as first_order_prediction.
+  VecX equilibrium_velocity(const VecX& dtheta) const;
+  /// Factorize the exact Hessian at the current state unless held. @throws std::runtime_error,
+  /// naming `who`, where it is not positive definite.
+  void require_factorization(const char* who);
   void restore_state(const VecX& theta, const VecX& x);
   // after a solve at theta: take its state if it converged, else go back to the scene's
   void keep_if_converged(const VecX& theta, const StaticsSummary& s);

@@ -73,25 +73,33 @@ TEST(Optimizers, IterationCountsStayWhereTheyWere) {
   }
 }
 
-// A line-search trial in two parts gives evaluate()'s value and gradient, bit for bit, and a
-// trial that is never finished (rejected) costs no factorization at its solution.
-TEST(ReducedProblem, TrialsInTwoPartsMatchEvaluateAndDeferTheFactorization) {
+// The same trial at 0.5 kTrue on two copies of the problem: evaluated whole on `a`, and only
+// its first part (evaluate_trial) on `b`; fa and fb are the factorizations counted before.
+struct WholeAndFirstPart {
   ReachableTargets a, b;
-  ReducedProblem whole(*a.scene, a.objective), parts(*b.scene, b.objective);
+  ReducedProblem whole{*a.scene, a.objective}, parts{*b.scene, b.objective};
   const VecX theta = 0.5 * kTrue;
   double f_whole = 0.0, f_parts = 0.0;
   VecX g_whole, g_parts;
   const long fa = a.scene->factorizations(), fb = b.scene->factorizations();
-  ASSERT_TRUE(whole.evaluate(theta, &f_whole, &g_whole, true));
-  ASSERT_TRUE(parts.evaluate_trial(theta, &f_parts));
-  EXPECT_EQ(f_parts, f_whole);
-  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa - 1);  // none at the solution yet
-  EXPECT_FALSE(b.scene->solver().has_exact_factorization());
-  EXPECT_FALSE(b.scene->solver().defers_final_factorization());  // for the trial's solve only
-  ASSERT_TRUE(parts.finish_trial(&g_parts));
-  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa);
-  EXPECT_EQ((g_parts - g_whole).cwiseAbs().maxCoeff(), 0.0);
-  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+  const bool whole_evaluated = whole.evaluate(theta, &f_whole, &g_whole, true);
+  const bool first_part_evaluated = parts.evaluate_trial(theta, &f_parts);
+};
+
+// A line-search trial in two parts gives evaluate()'s value and gradient, bit for bit, and a
+// trial that is never finished (rejected) costs no factorization at its solution.
+TEST(ReducedProblem, TrialsInTwoPartsMatchEvaluateAndDeferTheFactorization) {
+  WholeAndFirstPart t;
+  ASSERT_TRUE(t.whole_evaluated);
+  ASSERT_TRUE(t.first_part_evaluated);
+  EXPECT_EQ(t.f_parts, t.f_whole);
+  EXPECT_EQ(t.b.scene->factorizations() - t.fb, t.a.scene->factorizations() - t.fa - 1);  // none at the solution yet
+  EXPECT_FALSE(t.b.scene->solver().has_exact_factorization());
+  EXPECT_FALSE(t.b.scene->solver().defers_final_factorization());  // for the trial's solve only
+  ASSERT_TRUE(t.parts.finish_trial(&t.g_parts));
+  EXPECT_EQ(t.b.scene->factorizations() - t.fb, t.a.scene->factorizations() - t.fa);
+  EXPECT_EQ((t.g_parts - t.g_whole).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(t.b.scene->positions(), t.a.scene->positions());
 }
 
 // After a rejected trial the line search goes back to the current state, whose factorization
@@ -132,34 +140,29 @@ TEST(ReducedProblem, AcceptsAdoptedFactorizationsWhileItLives) {
 // factorization at its solution, the same equilibrium, a gradient within the Hessian's change
 // over the last step; confirm_stable() then makes and checks the exact one.
 TEST(ReducedProblem, AnAdoptedTrialCostsNoFactorizationAtItsSolution) {
-  ReachableTargets a, b;
-  ReducedProblem whole(*a.scene, a.objective), parts(*b.scene, b.objective);
-  const VecX theta = 0.5 * kTrue;
-  double f_whole = 0.0, f_parts = 0.0;
-  VecX g_whole, g_parts;
-  const long fa = a.scene->factorizations(), fb = b.scene->factorizations();
-  ASSERT_TRUE(whole.evaluate(theta, &f_whole, &g_whole, true));
-  ASSERT_TRUE(parts.evaluate_trial(theta, &f_parts));
-  ASSERT_TRUE(parts.finish_trial(&g_parts, true));
-  EXPECT_TRUE(b.scene->solver().factorization_adopted());
-  EXPECT_EQ(b.scene->factorizations() - fb, a.scene->factorizations() - fa - 1);
-  EXPECT_EQ(f_parts, f_whole);
-  EXPECT_EQ(b.scene->positions(), a.scene->positions());
-  const double error = (g_parts - g_whole).norm() / g_whole.norm();
+  WholeAndFirstPart t;
+  ASSERT_TRUE(t.whole_evaluated);
+  ASSERT_TRUE(t.first_part_evaluated);
+  ASSERT_TRUE(t.parts.finish_trial(&t.g_parts, true));
+  EXPECT_TRUE(t.b.scene->solver().factorization_adopted());
+  EXPECT_EQ(t.b.scene->factorizations() - t.fb, t.a.scene->factorizations() - t.fa - 1);
+  EXPECT_EQ(t.f_parts, t.f_whole);
+  EXPECT_EQ(t.b.scene->positions(), t.a.scene->positions());
+  const double error = (t.g_parts - t.g_whole).norm() / t.g_whole.norm();
   EXPECT_GT(error, 0.0);
   EXPECT_LT(error, 1e-3);
   // dx/dtheta from the adopted factorization, remembered as such: not the exact one asked for later
-  const MatX S_exact = a.scene->sensitivity(), S_adopted = b.scene->sensitivity();
+  const MatX S_exact = t.a.scene->sensitivity(), S_adopted = t.b.scene->sensitivity();
   EXPECT_GT((S_adopted - S_exact).norm(), 0.0);
   EXPECT_LT((S_adopted - S_exact).norm(), 1e-2 * S_exact.norm());
-  const long before = b.scene->factorizations();
-  EXPECT_TRUE(parts.confirm_stable());
-  EXPECT_EQ(b.scene->factorizations(), before + 1);
-  EXPECT_FALSE(b.scene->solver().factorization_adopted());
-  EXPECT_TRUE(parts.confirm_stable());  // exact now: nothing more to do
-  EXPECT_EQ(b.scene->factorizations(), before + 1);
-  EXPECT_LT((parts.gradient() - g_whole).norm(), 1e-9 * g_whole.norm());
-  EXPECT_LT((b.scene->sensitivity() - S_exact).norm(), 1e-9 * S_exact.norm());
+  const long before = t.b.scene->factorizations();
+  EXPECT_TRUE(t.parts.confirm_stable());
+  EXPECT_EQ(t.b.scene->factorizations(), before + 1);
+  EXPECT_FALSE(t.b.scene->solver().factorization_adopted());
+  EXPECT_TRUE(t.parts.confirm_stable());  // exact now: nothing more to do
+  EXPECT_EQ(t.b.scene->factorizations(), before + 1);
+  EXPECT_LT((t.parts.gradient() - t.g_whole).norm(), 1e-9 * t.g_whole.norm());
+  EXPECT_LT((t.b.scene->sensitivity() - S_exact).norm(), 1e-9 * S_exact.norm());
 }
 
 // confirm_stable() checks exactly whatever is held: also where a rejected trial's return has
