@@ -12,7 +12,10 @@
 #include <pliant/control/stability_barrier.hpp>
 #include <pliant/control/user_term.hpp>
 
+#include <nanobind/stl/optional.h>
 #include <nanobind/trampoline.h>
+
+#include <optional>
 
 namespace pliant::bindings {
 namespace {
@@ -121,9 +124,17 @@ void bind_control(nb::module_& m) {
            "Statics at theta (rad), warm-started; continuation=True retries a failure in 2, 4, 8, 16 steps.\n"
            "Returns a StaticsSummary; failure keeps the previous state.")
       .def("solve_reference", PLIANT_GUARDED(solve_reference), nb::call_guard<nb::gil_scoped_release>())
-      .def("solve_trial", PLIANT_GUARDED(solve_trial), "theta"_a, nb::call_guard<nb::gil_scoped_release>(),
-           "An optimizer's trial point: solve(theta, False) without the factorization at the solution, so\n"
-           "CONVERGED does not yet say the equilibrium is stable; check_stable() does.")
+      .def(
+          "solve_trial",
+          [](ShapeScene& s, ConstRef<VecX> theta, std::optional<VecX> acceleration) {
+            s.check_not_claimed("solve_trial");
+            return s.solve_trial(theta, acceleration ? &*acceleration : nullptr);
+          },
+          "theta"_a, "acceleration"_a = nb::none(), nb::call_guard<nb::gil_scoped_release>(),
+          "An optimizer's trial point: solve(theta, False) without the factorization at the solution, so\n"
+          "CONVERGED does not yet say the equilibrium is stable; check_stable() does. acceleration (flat 3n):\n"
+          "the equilibrium's second derivative along a direction close to theta - self.theta\n"
+          "(path_derivatives), taken for the second-order start instead of computing its own.")
       .def("check_stable", PLIANT_GUARDED(check_stable), "adopt"_a = false, nb::call_guard<nb::gil_scoped_release>(),
            "Whether the current state is a stable equilibrium (the exact Hessian positive definite there).\n"
            "adopt=True, while solver.accept_adopted is set, may take the factorization made before the last\n"
@@ -511,6 +522,10 @@ void bind_control(nb::module_& m) {
       .def_rw("max_line_search_steps", &OptimizerOptions::max_line_search_steps)
       .def_rw("armijo", &OptimizerOptions::armijo)
       .def_rw("initial_damping", &OptimizerOptions::initial_damping)
+      .def_rw("geodesic_acceleration", &OptimizerOptions::geodesic_acceleration,
+              "Levenberg-Marquardt's steps corrected for the residuals' curvature along them")
+      .def_rw("max_acceleration_ratio", &OptimizerOptions::max_acceleration_ratio,
+              "largest 2 |a| / |v| the correction is taken at")
       .def(
           "validate",
           [](const OptimizerOptions& o) {

@@ -91,7 +91,8 @@ def minimize(scene, objective: Objective, theta_start=None, method: str = "gauss
     """Minimise ``objective`` over the joint angles from ``theta_start`` (default: the scene's
     current configuration). ``scene`` is a :class:`pliant.scenes.Scene` or a ShapeScene.
 
-    ``method``: "gauss_newton" (Levenberg-Marquardt on the sensitivity Jacobian, the default and
+    ``method``: "gauss_newton" (Levenberg-Marquardt on the sensitivity Jacobian with geodesic
+    acceleration, see OptimizerOptions.geodesic_acceleration; the default and
     the fastest on the centre-line case), "lbfgs" / "bfgs" (the paper's quasi-Newton; with
     least-squares terms on a structured model, Gauss-Newton's matrix at each iterate plus a
     secant model of the rest, which keeps them within 1.5x of LM near buckling and on par with

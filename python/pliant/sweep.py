@@ -76,7 +76,7 @@ JOB_KEYS = {"s_curve", "lift", "sequence"}
 MESH_PARAMETERS = ("cells_across", "mesh")
 #: OptimizerOptions fields a study may set, by type (the method is a name)
 FLOAT_OPTIONS = ("gradient_tolerance", "relative_tolerance", "error_tolerance", "time_limit", "max_step",
-                 "armijo", "initial_damping")
+                 "armijo", "initial_damping", "max_acceleration_ratio")
 INT_OPTIONS = ("max_iterations", "lbfgs_memory", "max_line_search_steps")
 FLOAT_PARAMETERS = MATERIAL_PARAMETERS + ("s_curve", "lift") + FLOAT_OPTIONS
 INT_PARAMETERS = ("cells_across",) + INT_OPTIONS

@@ -519,10 +519,11 @@ def expect_iterations(r, pinned, margin):
 # second-order start of each trial solve (StaticsOptions.prediction_order) to 26 and Fig. 4 from
 # 10 to 11, as cheaper iterations (equilibria that differ at the statics tolerance, so another path);
 # adopting the trial's factorization at accepted steps (StaticsOptions.adopt_contraction), whose
-# Jacobian and gradient are then off by 1e-5 to 1e-3, Fig. 5 to 29 (same final error).
+# Jacobian and gradient are then off by 1e-5 to 1e-3, Fig. 5 to 29 (same final error); geodesic
+# acceleration (OptimizerOptions.geodesic_acceleration), Fig. 5 to 21 and Fig. 4 to 9.
 PINNED_ITERATIONS = {
-    ("fig5", "gauss_newton"): (29, 0.9282),
-    ("fig4", "gauss_newton"): (11, 0.0),
+    ("fig5", "gauss_newton"): (21, 0.9282),
+    ("fig4", "gauss_newton"): (9, 0.0),
     ("fig5", "ipopt"): (41, 0.9924),
     ("fig4", "ipopt"): (13, 0.0),
 }
@@ -555,13 +556,55 @@ def test_iteration_counts_of_levenberg_marquardt_and_ipopt_on_the_paper_cases(pa
 # L-BFGS 2.65 (45 in 17). Levenberg-Marquardt's accepted trials keeping the factorization made
 # before their last Newton step (StaticsOptions.adopt_contraction) instead of factorizing at the
 # solution: Fig. 5 LM 1.52 (44 in 29), Fig. 4 LM 2.18 (24 in 11); the quasi-Newton methods do not
-# adopt (their secant pairs would carry its error).
+# adopt (their secant pairs would carry its error). Geodesic acceleration takes fewer and longer
+# LM steps, whose trials cost about as much each: Fig. 5 1.57 (33 in 21), Fig. 4 2.33 (21 in 9).
 PINNED_FACTORIZATIONS_PER_ITERATION = {
-    ("fig5", "gauss_newton"): 1.52,
-    ("fig4", "gauss_newton"): 2.18,
+    ("fig5", "gauss_newton"): 1.57,
+    ("fig4", "gauss_newton"): 2.33,
     ("fig5", "bfgs"): 2.56,
     ("fig5", "lbfgs"): 2.65,
 }
+
+
+def test_geodesic_acceleration_shortens_levenberg_marquardt_on_fig5(paper_case):
+    """The same S at the same error in fewer iterations and factorizations than without the
+    correction (29 iterations and 44 factorizations when measured)."""
+    from pliant.bench_control import fig5_start
+
+    with_it = paper_case("fig5", "gauss_newton")
+    bar = pliant.scenes.yumi_bar()
+    _, obj = fig5_start(bar)
+    without = control.minimize(bar, obj, bar.theta0, method="gauss_newton", geodesic_acceleration=False)
+    assert without.status == control.OptimizerStatus.CONVERGED, without.brief_report()
+    assert with_it.iterations <= 0.85 * without.iterations, (with_it.brief_report(), without.brief_report())
+    assert with_it.factorizations < without.factorizations
+    assert abs(with_it.mean_error_mm - without.mean_error_mm) < 1e-3
+
+
+def test_geodesic_acceleration_ends_the_creep_along_a_curved_valley():
+    """Four nodes of the bar to where they were at other joint angles: reachable exactly, but
+    Levenberg-Marquardt without the correction creeps along a curved valley of the 14 joints
+    (the gain ratio 0.6 at every step, 1-5 % less objective per iteration) and ran out of 200
+    iterations; with it, it converges in 20."""
+    bar = pliant.scenes.yumi_bar()
+    offset = [0.068, 0.201, 0.128, -0.101, 0.072, -0.08, 0.125, -0.058, -0.173, 0.188, 0.095, 0.122, 0.03, 0.141]
+    nodes = [253, 426, 86, 199]
+    bar.solve(bar.theta0 + np.array(offset))
+    targets = bar.positions[nodes].copy()
+    bar.solve(bar.theta0)
+    obj = bar.objective(bar.node_targets(nodes, targets, weight=1e4))
+    r = control.minimize(bar, obj, bar.theta0, method="gauss_newton", max_iterations=60)
+    assert r.status == control.OptimizerStatus.CONVERGED, r.brief_report()
+    assert r.iterations <= 40 and r.mean_error_mm < 1e-4, r.brief_report()
+
+
+def test_geodesic_acceleration_options_are_checked():
+    o = control.make_options("gauss_newton", geodesic_acceleration=False, max_acceleration_ratio=0.5)
+    assert not o.geodesic_acceleration and o.max_acceleration_ratio == 0.5
+    assert control.make_options("gauss_newton").geodesic_acceleration
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="max_acceleration_ratio"):
+            control.make_options("gauss_newton", max_acceleration_ratio=bad)
 
 
 @pytest.mark.parametrize("case, method", sorted(PINNED_FACTORIZATIONS_PER_ITERATION))

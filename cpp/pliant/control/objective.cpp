@@ -59,6 +59,12 @@ VecX Objective::residuals(const VecX& x, const VecX& theta) const {
   return r;
 }
 
+bool Objective::residuals_at_any_state() const {
+  for (const auto& t : terms_)
+    if (t->num_residuals() > 0 && !t->residuals_at_any_state()) return false;
+  return true;
+}
+
 MatX Objective::residual_jacobian(const VecX& x, const VecX& theta, ConstRef<MatX> dx_dtheta) const {
   MatX J(num_residuals(), theta.size());
   Index row = 0;

@@ -31,6 +31,10 @@ class ObjectiveTerm {
   virtual void residual_jacobian(const VecX& x, const VecX& theta, ConstRef<MatX> dx_dtheta, Eigen::Ref<MatX> J) const {
     (void)x; (void)theta; (void)dx_dtheta; (void)J;
   }
+  /// Whether residuals() is a function of (x, theta) alone, so it can be evaluated at states the
+  /// scene is not at (the probes of ReducedProblem::residual_acceleration); false for a term that
+  /// reads the scene's own state there (StabilityBarrier: the softest mode at the equilibrium).
+  virtual bool residuals_at_any_state() const { return true; }
   /// H += a positive semi-definite (Gauss-Newton) approximation of d2O/dtheta2, for terms that
   /// depend on theta only and have no residual form (barriers, smoothness).
   virtual void add_theta_hessian(const VecX& theta, MatX& H) const { (void)theta; (void)H; }
@@ -59,6 +63,8 @@ class Objective {
   void gradient(const VecX& x, const VecX& theta, VecX& gx, VecX& gtheta) const;
   Index num_residuals() const;
   VecX residuals(const VecX& x, const VecX& theta) const;
+  /// Every term's residuals_at_any_state().
+  bool residuals_at_any_state() const;
   MatX residual_jacobian(const VecX& x, const VecX& theta, ConstRef<MatX> dx_dtheta) const;
   void add_theta_hessian(const VecX& theta, MatX& H) const;
   /// Mean of all target distances (m); NaN when no term has targets. The paper's error figure.

@@ -56,6 +56,8 @@ bool OptimizerOptions::is_valid(std::string* why) const {
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be >= 1");
   if (!(armijo > 0 && armijo < 0.5)) return fail("armijo must lie in (0, 0.5)");
   if (!(initial_damping > 0)) return fail("initial_damping must be positive");
+  if (!(max_acceleration_ratio > 0) || !std::isfinite(max_acceleration_ratio))
+    return fail("max_acceleration_ratio must be positive and finite");
   return true;
 }
 
@@ -354,8 +356,14 @@ class Lbfgs final : public QuasiNewton {
   std::deque<VecX> s_, y_;
 };
 
+// Up to this 2 |a| / |v| a trial corrected by geodesic acceleration starts from the equilibrium's
+// second-order expansion along the uncorrected step (off by about 1.5 % of its second-order term),
+// which spares that start its own two force evaluations and back-substitution.
+constexpr double kReusedAccelerationRatio = 0.03;
+
 // Levenberg-Marquardt on the least-squares terms (J from the sensitivity dx/dtheta), with the
-// theta-only terms (barriers, smoothness) entering through their PSD Hessian approximations.
+// theta-only terms (barriers, smoothness) entering through their PSD Hessian approximations, and
+// geodesic acceleration (OptimizerOptions::geodesic_acceleration).
 class LevenbergMarquardt final : public ThetaOptimizer {
  public:
   explicit LevenbergMarquardt(const OptimizerOptions& o) : ThetaOptimizer(o) {}
@@ -365,7 +373,8 @@ class LevenbergMarquardt final : public ThetaOptimizer {
     nu_ = 2.0;
   }
   OptimizerStatus step(ReducedProblem& problem) override {
-    const MatX H = gauss_newton_matrix(problem, problem.residual_jacobian());
+    const MatX J = problem.residual_jacobian();
+    const MatX H = gauss_newton_matrix(problem, J);
     const Index n = theta_.size();
     if (mu_ < 0) mu_ = options_.initial_damping * std::max(H.diagonal().mean(), 1e-12);
     const double f_old = f_;
@@ -373,7 +382,8 @@ class LevenbergMarquardt final : public ThetaOptimizer {
     for (int attempt = 0; attempt < options_.max_line_search_steps; ++attempt) {
       MatX A = H;
       A.diagonal().array() += mu_;
-      VecX p = -A.ldlt().solve(g_);
+      const Eigen::LDLT<MatX> model(A);
+      VecX p = -model.solve(g_);
       const double longest = p.cwiseAbs().maxCoeff();
       if (!std::isfinite(longest)) {
         mu_ *= nu_;
@@ -381,21 +391,29 @@ class LevenbergMarquardt final : public ThetaOptimizer {
         continue;
       }
       if (longest > options_.max_step) p *= options_.max_step / longest;
-      const VecX trial = problem.clamp(theta_ + p);
+      VecX trial = problem.clamp(theta_ + p);
       const VecX step = trial - theta_;
       if (step.cwiseAbs().maxCoeff() == 0.0) {  // clamped away at a bound: damp toward the gradient
         mu_ *= nu_;
         nu_ *= 2.0;
         continue;
       }
+      return_to_current(problem);
+      VecX acceleration;  // the equilibrium's along the step, for the trial's start where it serves
+      if (options_.geodesic_acceleration) trial = accelerated(problem, model, J, step, trial, acceleration);
+      // predicted decrease of the local quadratic model for the step taken: where the geodesic
+      // correction goes against that model, the gain ratio says so and the damping grows (Fig.
+      // 5, measured without the start's reuse below: 21 iterations and 31 factorizations,
+      // against 22 and 43 with the Gauss-Newton step's prediction, whose longer steps cost the
+      // trial solves more Newton steps)
+      const VecX taken = trial - theta_;
+      const double predicted = -(g_.dot(taken) + 0.5 * taken.dot(H * taken));
       double f;
       VecX g;
-      // predicted decrease of the local quadratic model
-      const double predicted = -(g_.dot(step) + 0.5 * step.dot(H * step));
-      return_to_current(problem);
       // an unstable equilibrium counts as a failed solve (found only for a decrease: a rejected
       // trial costs no factorization at its solution)
-      const bool solved = problem.evaluate_trial(trial, &f) && (!(f < f_) || problem.finish_trial(&g, true));
+      const bool solved = problem.evaluate_trial(trial, &f, acceleration.size() > 0 ? &acceleration : nullptr) &&
+                          (!(f < f_) || problem.finish_trial(&g, true));
       if (solved && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
         accept(problem, f, g);
@@ -420,6 +438,32 @@ class LevenbergMarquardt final : public ThetaOptimizer {
   }
 
  private:
+  // trial = theta + v (v = step, Gauss-Newton's) corrected to theta + v + a / 2 where the
+  // correction is small enough; trial itself otherwise. The scene is at the current point.
+  // `acceleration` gets the equilibrium's second derivative along v where the trial's start can
+  // take it for its own (the trial is theta + v, or its correction small), else stays empty.
+  VecX accelerated(ReducedProblem& problem, const Eigen::LDLT<MatX>& model, const MatX& J, const VecX& step,
+                   const VecX& trial, VecX& acceleration) {
+    if (problem.objective().num_residuals() == 0) return trial;
+    const double length = step.norm();  // > 0: the caller's step moves
+    VecX along;
+    const VecX r2 = problem.residual_acceleration(step, &along);
+    if (r2.size() == 0) return trial;  // no second-order expansion here (see residual_acceleration)
+    const VecX a = -model.solve(J.transpose() * r2);
+    const double ratio = 2.0 * a.norm() / length;
+    VecX out = trial;
+    // beyond Transtrum's bound the expansion says little this far out (NaN included); and
+    // within max_step only: where the step is already held back to it, Gauss-Newton's as before
+    const VecX corrected = step + 0.5 * a;
+    if (ratio <= options_.max_acceleration_ratio && corrected.cwiseAbs().maxCoeff() <= options_.max_step) {
+      const VecX moved = problem.clamp(theta_ + corrected);
+      if ((moved - theta_).cwiseAbs().maxCoeff() > 0.0) out = moved;
+    }
+    // the equilibrium's acceleration along the step taken, d = v + a / 2, is along's up to the
+    // cross term, relatively about |a| / |v| = ratio / 2 of it
+    if (out == trial || ratio <= kReusedAccelerationRatio) acceleration = std::move(along);
+    return out;
+  }
   double mu_ = -1.0;
   double nu_ = 2.0;
 };

@@ -43,6 +43,23 @@ struct OptimizerOptions {
   /// 14 -> 12, Fig. 4 10 -> 10. Lower starts win some cases and lose others (1e-4: Fig. 4 8, but
   /// 11664 tets 30 with 7 more rejected trials); much lower overshoots (1e-7: Fig. 5 49).
   double initial_damping = 2e-4;
+  /// Levenberg-Marquardt with geodesic acceleration (Transtrum and Sethna, "Improvements to the
+  /// Levenberg-Marquardt algorithm for nonlinear least-squares minimization", 2012): each step v
+  /// gets the second-order correction a/2, a = -(J^T J + C + mu m I)^-1 J^T r'' with r'' the
+  /// residuals' second derivative along v, so the step follows the curved valley a Gauss-Newton
+  /// step leaves (the residuals' curvature along v, which the linear model lacks). r'' comes from
+  /// the equilibrium path's own second-order expansion (ReducedProblem::residual_acceleration: two
+  /// force evaluations and a back-substitution, no statics solve), whose expansion the trial's
+  /// second-order start then reuses where the correction is small. Measured on the default bar:
+  /// Fig. 5 29 -> 21 iterations (44 -> 33 factorizations, about 20 % less CPU time; the 2 cm
+  /// re-target and Fig. 4 about the same); twenty node and centre-line problems 1087 -> 765
+  /// iterations, two that ran out of 200 iterations creeping along such a valley (gain ratio 0.6
+  /// at every step) converging in 20 and 171, two others 1.6x slower.
+  bool geodesic_acceleration = true;
+  /// The correction is taken where 2 |a| / |v| is at most this (Transtrum's alpha) and the
+  /// corrected step stays within max_step: beyond it the quadratic expansion says little so far
+  /// out, and the step stays Gauss-Newton's.
+  double max_acceleration_ratio = 0.75;
   bool is_valid(std::string* why) const;
 };
 

@@ -3,6 +3,7 @@
 #include <pliant/common/errors.hpp>
 
 #include <cmath>
+#include <stdexcept>
 
 namespace pliant {
 
@@ -34,9 +35,9 @@ bool ReducedProblem::evaluate(ConstRef<VecX> theta, double* f, VecX* g, bool tri
   return true;
 }
 
-bool ReducedProblem::evaluate_trial(ConstRef<VecX> theta, double* f) {
+bool ReducedProblem::evaluate_trial(ConstRef<VecX> theta, double* f, const VecX* acceleration) {
   const bool at_state = scene_.solved() && theta == scene_.theta();
-  if (!at_state && !scene_.solve_trial(theta).converged()) return false;
+  if (!at_state && !scene_.solve_trial(theta, acceleration).converged()) return false;
   *f = value();
   return true;
 }
@@ -74,6 +75,30 @@ VecX ReducedProblem::residuals() const { return objective_.residuals(scene_.posi
 MatX ReducedProblem::residual_jacobian() {
   const MatX S = objective_.depends_on_x() ? scene_.sensitivity() : MatX::Zero(scene_.positions().size(), scene_.theta().size());
   return objective_.residual_jacobian(scene_.positions(), scene_.theta(), S);
+}
+
+VecX ReducedProblem::residual_acceleration(ConstRef<VecX> dtheta, VecX* acceleration) {
+  PLIANT_CHECK_SIZE(dtheta.size(), scene_.theta().size(), "ReducedProblem.residual_acceleration: size of dtheta");
+  if (!dtheta.allFinite()) throw_invalid("ReducedProblem.residual_acceleration: dtheta is not finite");
+  if (!objective_.residuals_at_any_state()) return VecX();
+  EquilibriumPath path;
+  try {
+    path = scene_.path_derivatives(dtheta);
+  } catch (const std::runtime_error&) {
+    return VecX();
+  }
+  // along the quadratic x(t) = x + t velocity + t^2/2 acceleration: differences of residuals
+  // over a tenth of the step, whose error (the residuals' fourth derivative, h^2 / 12) is small
+  // beside the expansion's own
+  constexpr double h = 0.1;
+  const VecX& x = scene_.positions();
+  const VecX& theta = scene_.theta();
+  auto at = [&](double t) {
+    return objective_.residuals(x + t * path.velocity + (0.5 * t * t) * path.acceleration, theta + t * dtheta);
+  };
+  VecX r2 = (at(h) - 2.0 * objective_.residuals(x, theta) + at(-h)) / (h * h);
+  if (acceleration != nullptr) *acceleration = std::move(path.acceleration);
+  return r2;
 }
 
 MatX ReducedProblem::theta_hessian() const {

@@ -124,13 +124,23 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta, bool continuation) {
   return s;
 }
 
-StaticsSummary ShapeScene::solve_trial(ConstRef<VecX> theta) {
+StaticsSummary ShapeScene::solve_trial(ConstRef<VecX> theta, const VecX* acceleration) {
   ensure_built();
+  if (acceleration != nullptr) {
+    PLIANT_CHECK_SIZE(acceleration->size(), x_.size(), "ShapeScene.solve_trial: size of acceleration");
+    if (!acceleration->allFinite()) throw_invalid("ShapeScene.solve_trial: acceleration is not finite");
+  }
   struct Defer {  // for this solve only, whatever it throws
-    StaticsSolver& solver;
-    explicit Defer(StaticsSolver& s) : solver(s) { solver.set_defer_final_factorization(true); }
-    ~Defer() { solver.set_defer_final_factorization(false); }
-  } defer{*solver_};
+    ShapeScene& scene;
+    Defer(ShapeScene& s, const VecX* acceleration) : scene(s) {
+      scene.solver_->set_defer_final_factorization(true);
+      scene.trial_acceleration_ = acceleration;
+    }
+    ~Defer() {
+      scene.solver_->set_defer_final_factorization(false);
+      scene.trial_acceleration_ = nullptr;
+    }
+  } defer{*this, acceleration};
   return solve(theta, false);
 }
 
@@ -175,7 +185,13 @@ void ShapeScene::keep_if_converged(const VecX& theta, const StaticsSummary& s) {
 VecX ShapeScene::predicted_equilibrium(const VecX& theta) {
   if (solver_->options().prediction_order >= 2) {  // the solver's options: set_options changes them
     try {
-      const EquilibriumPath path = path_derivatives(theta - theta_);
+      EquilibriumPath path;
+      if (trial_acceleration_ != nullptr) {  // given (solve_trial)
+        path.velocity = remembered_velocity(theta - theta_);
+        path.acceleration = *trial_acceleration_;
+      } else {
+        path = path_derivatives(theta - theta_);
+      }
       // where the quadratic term outgrows the linear one the expansion says little: first order
       const VecX bend = 0.5 * path.acceleration;
       return bend.norm() <= path.velocity.norm() ? VecX(x_ + path.velocity + bend) : VecX(x_ + path.velocity);
@@ -187,6 +203,12 @@ VecX ShapeScene::predicted_equilibrium(const VecX& theta) {
 }
 
 VecX ShapeScene::first_order_prediction(const VecX& theta) const { return x_ + equilibrium_velocity(theta - theta_); }
+
+VecX ShapeScene::remembered_velocity(const VecX& dtheta) {
+  const StateCache& here = at_state();
+  return here.sensitivity_usable(solver_->factorization_adopted()) ? VecX(here.sensitivity * dtheta)
+                                                                   : equilibrium_velocity(dtheta);
+}
 
 VecX ShapeScene::equilibrium_velocity(const VecX& dtheta) const {
   // dx = H^-1 dF/dtheta dtheta with the factorization held at the current state
@@ -440,9 +462,8 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
   if (!solved_) throw std::logic_error("ShapeScene.path_derivatives: solve the scene first");
   require_factorization("ShapeScene.path_derivatives");
   EquilibriumPath path;
+  path.velocity = remembered_velocity(dtheta);
   StateCache& here = at_state();
-  path.velocity = here.sensitivity_usable(solver_->factorization_adopted()) ? VecX(here.sensitivity * dtheta)
-                                                                            : equilibrium_velocity(dtheta);
   // the springs' targets move with theta; put them back however this ends
   struct Targets {
     GripCoupling& grips;

@@ -71,8 +71,13 @@ class ShapeScene {
   /// An optimizer's trial point: solve(theta, false), but a converged solve does not factorize
   /// the Hessian at its solution (StaticsSolver::set_defer_final_factorization), which a trial
   /// the line search rejects never needs. So CONVERGED does not yet say the equilibrium is
-  /// stable: check_stable() does, for a trial that is accepted.
-  StaticsSummary solve_trial(ConstRef<VecX> theta);
+  /// stable: check_stable() does, for a trial that is accepted. `acceleration`, if given, is the
+  /// equilibrium's second derivative along a direction close to theta - theta() at the current
+  /// state (path_derivatives(d).acceleration, e.g. along the step before a geodesic correction):
+  /// the second-order start takes it instead of computing its own along theta - theta() (two
+  /// force evaluations and a back-substitution less). @throws as solve, and
+  /// std::invalid_argument for an acceleration of the wrong size.
+  StaticsSummary solve_trial(ConstRef<VecX> theta, const VecX* acceleration = nullptr);
   /// Factorizes the exact Hessian at the current state unless that is held; false when it is not
   /// positive definite (an unstable equilibrium, which only solve_trial leaves as the state).
   /// With `adopt`, while the solver accepts adopted factorizations (an optimizer's run, see
@@ -230,6 +235,8 @@ class ShapeScene {
   VecX first_order_prediction(const VecX& theta) const;
   /// (dx/dtheta) dtheta by one back-substitution. @pre as first_order_prediction.
   VecX equilibrium_velocity(const VecX& dtheta) const;
+  /// The same from the remembered dx/dtheta where that serves (one product), else as above.
+  VecX remembered_velocity(const VecX& dtheta);
   /// Factorize the exact Hessian at the current state unless held. @throws std::runtime_error,
   /// naming `who`, where it is not positive definite.
   void require_factorization(const char* who);
@@ -255,6 +262,7 @@ class ShapeScene {
   std::shared_ptr<StaticsProblem> problem_;
   std::unique_ptr<StaticsSolver> solver_;
   std::function<bool()> interrupt_;
+  const VecX* trial_acceleration_ = nullptr;  // during solve_trial: its second-order start's, if given
   VecX x_;
   // What is known at one state (theta, x) under one set of parameters, for path_derivatives and
   // predictions: the energy gradient the solve that reached it left (the force there) and dx/dtheta

@@ -30,6 +30,7 @@ class StabilityBarrier final : public ObjectiveTerm {
   void add_gradient(const VecX& x, const VecX& theta, VecX& gx, VecX& gtheta) const override;
   Index num_residuals() const override { return 1; }
   void residuals(const VecX& x, const VecX& theta, Eigen::Ref<VecX> r) const override;
+  bool residuals_at_any_state() const override { return false; }  // the softest mode at the scene's state
   void residual_jacobian(const VecX& x, const VecX& theta, ConstRef<MatX> dx_dtheta, Eigen::Ref<MatX> J) const override;
   /// The margin at x (1/s^2), and whether the barrier is engaged there.
   double margin(const VecX& x) const;

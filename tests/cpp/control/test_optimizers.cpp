@@ -6,6 +6,10 @@
 #include <pliant/control/ipopt_optimizer.hpp>
 #include <pliant/control/node_targets.hpp>
 #include <pliant/control/optimizer.hpp>
+#include <pliant/control/stability_barrier.hpp>
+
+#include <cmath>
+#include <limits>
 
 namespace pliant {
 namespace {
@@ -217,6 +221,94 @@ TEST(Optimizers, LevenbergMarquardtAdoptsAndEndsOnTheExactFactorization) {
   EXPECT_LT(on.factorizations, off.factorizations);
   EXPECT_LT((on.theta - off.theta).cwiseAbs().maxCoeff(), 1e-4);
   EXPECT_LT(on.mean_error, 1e-7);
+}
+
+// The residuals' second derivative along a direction, from the equilibrium's second-order
+// expansion, against second differences of the residuals at re-solved equilibria (node targets:
+// residuals linear in x, so what is left is path_derivatives' own error: 2.4e-5 relative here).
+TEST(ReducedProblem, ResidualAccelerationIsTheSecondDerivativeAlongTheEquilibriumPath) {
+  StaticsOptions tight;
+  tight.relative_tolerance = 1e-10;  // second differences of re-solved equilibria
+  auto scene = bar_scene(1.0, true, tight);
+  const VecX bent = (VecX(4) << 0.3, -0.2, 0.25, 0.15).finished();
+  ASSERT_TRUE(scene->solve(bent).converged());
+  const VecX x = scene->positions();
+  VecXi nodes(3);
+  nodes << 5, 60, 100;
+  MatX3 targets(3, 3);
+  for (Index k = 0; k < 3; ++k) targets.row(k) = x.segment<3>(3 * nodes[k]).transpose() + Vec3(0.01, -0.02, 0.015).transpose();
+  Objective objective;
+  objective.add_term(std::make_shared<NodeTargets>(scene->mesh().num_nodes(), nodes, targets, 1e4));
+  ReducedProblem problem(*scene, objective);
+  const VecX d = (VecX(4) << 0.05, -0.08, 0.1, 0.03).finished();
+  const long factorizations = (scene->sensitivity(), scene->factorizations());
+  VecX acceleration;
+  const VecX r2 = problem.residual_acceleration(d, &acceleration);
+  // no solve, no factorization, the state as it was; the equilibrium's own acceleration along d
+  EXPECT_EQ(scene->factorizations(), factorizations);
+  EXPECT_EQ(scene->theta(), bent);
+  EXPECT_EQ(scene->positions(), x);
+  EXPECT_EQ(acceleration, scene->path_derivatives(d).acceleration);
+  const double e = 0.05;
+  ASSERT_TRUE(scene->solve(bent + e * d).converged());
+  const VecX plus = problem.residuals();
+  scene->set_state(bent, x);
+  ASSERT_TRUE(scene->solve(bent - e * d).converged());
+  const VecX minus = problem.residuals();
+  scene->set_state(bent, x);
+  const VecX second = (plus + minus - 2.0 * problem.residuals()) / (e * e);
+  ASSERT_GT(second.norm(), 1e-3 * problem.residuals().norm());  // the path is curved
+  EXPECT_LT((r2 - second).norm(), 2e-4 * second.norm()) << r2.transpose() << "\n" << second.transpose();
+  EXPECT_THROW(problem.residual_acceleration(VecX::Zero(3)), std::invalid_argument);
+  EXPECT_THROW(problem.residual_acceleration(VecX::Constant(4, std::nan(""))), std::invalid_argument);
+  // a term whose residual is the scene's own state's (the softest mode) has none to offer
+  Objective guarded = objective;
+  guarded.add_term(std::make_shared<StabilityBarrier>(scene, 100.0, 1.0));
+  EXPECT_FALSE(guarded.residuals_at_any_state());
+  ReducedProblem with_barrier(*scene, guarded);
+  EXPECT_EQ(with_barrier.residual_acceleration(d).size(), 0);
+  EXPECT_EQ(scene->positions(), x);
+}
+
+// A trial given the equilibrium's acceleration along its own step starts where it would have
+// started computing that itself: the same equilibrium, bit for bit. A wrong one is refused.
+TEST(ShapeScene, TrialTakesAGivenAccelerationForItsStart) {
+  ReachableTargets a, b;
+  const VecX theta = 0.5 * kTrue;
+  const VecX along = b.scene->path_derivatives(theta - b.scene->theta()).acceleration;
+  ASSERT_TRUE(a.scene->solve_trial(theta).converged());
+  ASSERT_TRUE(b.scene->solve_trial(theta, &along).converged());
+  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+  const VecX wrong = VecX::Zero(3);
+  EXPECT_THROW(b.scene->solve_trial(kTrue, &wrong), std::invalid_argument);
+  const VecX nan = VecX::Constant(along.size(), std::nan(""));
+  EXPECT_THROW(b.scene->solve_trial(kTrue, &nan), std::invalid_argument);
+  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+}
+
+// Geodesic acceleration leaves what Levenberg-Marquardt reaches as it was, and its bound is checked.
+TEST(Optimizers, GeodesicAccelerationReachesWhatLevenbergMarquardtReaches) {
+  auto solve_with = [](bool geodesic) {
+    ReachableTargets t;
+    ReducedProblem problem(*t.scene, t.objective);
+    OptimizerOptions o;
+    o.method = OptimizerMethod::GAUSS_NEWTON;
+    o.error_tolerance = 1e-7;
+    o.geodesic_acceleration = geodesic;
+    return minimize(problem, VecX::Zero(4), o);
+  };
+  const OptimizationResult off = solve_with(false), on = solve_with(true);
+  ASSERT_EQ(off.status, OptimizerStatus::CONVERGED) << off.brief_report();
+  ASSERT_EQ(on.status, OptimizerStatus::CONVERGED) << on.brief_report();
+  EXPECT_LE(on.iterations, off.iterations);
+  EXPECT_LT((on.theta - kTrue).cwiseAbs().maxCoeff(), 1e-3);
+  for (double bad : {0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    OptimizerOptions o;
+    o.max_acceleration_ratio = bad;
+    std::string why;
+    EXPECT_FALSE(o.is_valid(&why)) << bad;
+    EXPECT_NE(why.find("max_acceleration_ratio"), std::string::npos) << why;
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
