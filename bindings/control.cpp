@@ -12,10 +12,7 @@
 #include <pliant/control/stability_barrier.hpp>
 #include <pliant/control/user_term.hpp>
 
-#include <nanobind/stl/optional.h>
 #include <nanobind/trampoline.h>
-
-#include <optional>
 
 namespace pliant::bindings {
 namespace {
@@ -126,15 +123,13 @@ void bind_control(nb::module_& m) {
       .def("solve_reference", PLIANT_GUARDED(solve_reference), nb::call_guard<nb::gil_scoped_release>())
       .def(
           "solve_trial",
-          [](ShapeScene& s, ConstRef<VecX> theta, std::optional<VecX> acceleration) {
+          [](ShapeScene& s, ConstRef<VecX> theta) {
             s.check_not_claimed("solve_trial");
-            return s.solve_trial(theta, acceleration ? &*acceleration : nullptr);
+            return s.solve_trial(theta);
           },
-          "theta"_a, "acceleration"_a = nb::none(), nb::call_guard<nb::gil_scoped_release>(),
+          "theta"_a, nb::call_guard<nb::gil_scoped_release>(),
           "An optimizer's trial point: solve(theta, False) without the factorization at the solution, so\n"
-          "CONVERGED does not yet say the equilibrium is stable; check_stable() does. acceleration (flat 3n):\n"
-          "the equilibrium's second derivative along a direction close to theta - self.theta\n"
-          "(path_derivatives), taken for the second-order start instead of computing its own.")
+          "CONVERGED does not yet say the equilibrium is stable; check_stable() does.")
       .def("check_stable", PLIANT_GUARDED(check_stable), "adopt"_a = false, nb::call_guard<nb::gil_scoped_release>(),
            "Whether the current state is a stable equilibrium (the exact Hessian positive definite there).\n"
            "adopt=True, while solver.accept_adopted is set, may take the factorization made before the last\n"

@@ -34,6 +34,8 @@ class ObjectiveTerm {
   /// Whether residuals() is a function of (x, theta) alone, so it can be evaluated at states the
   /// scene is not at (the probes of ReducedProblem::residual_acceleration); false for a term that
   /// reads the scene's own state there (StabilityBarrier: the softest mode at the equilibrium).
+  /// A term that reads anything of the scene's must say false here: it would otherwise be
+  /// evaluated, silently wrong, at states the scene is not at.
   virtual bool residuals_at_any_state() const { return true; }
   /// H += a positive semi-definite (Gauss-Newton) approximation of d2O/dtheta2, for terms that
   /// depend on theta only and have no residual form (barriers, smoothness).

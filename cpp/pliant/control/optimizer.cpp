@@ -356,11 +356,6 @@ class Lbfgs final : public QuasiNewton {
   std::deque<VecX> s_, y_;
 };
 
-// Up to this 2 |a| / |v| a trial corrected by geodesic acceleration starts from the equilibrium's
-// second-order expansion along the uncorrected step (off by about 1.5 % of its second-order term),
-// which spares that start its own two force evaluations and back-substitution.
-constexpr double kReusedAccelerationRatio = 0.03;
-
 // Levenberg-Marquardt on the least-squares terms (J from the sensitivity dx/dtheta), with the
 // theta-only terms (barriers, smoothness) entering through their PSD Hessian approximations, and
 // geodesic acceleration (OptimizerOptions::geodesic_acceleration).
@@ -399,20 +394,22 @@ class LevenbergMarquardt final : public ThetaOptimizer {
         continue;
       }
       return_to_current(problem);
-      VecX acceleration;  // the equilibrium's along the step, for the trial's start where it serves
-      if (options_.geodesic_acceleration) trial = accelerated(problem, model, J, step, trial, acceleration);
+      // the equilibrium's expansion along the step, offered to the trial's start: used where the
+      // step taken is within 1 % of it (ShapeScene::solve_trial), which spares that start its
+      // own force evaluations (a 2 cm re-target: 16 % more CPU time without, 2-5 % with)
+      PathExpansion expansion;
+      if (options_.geodesic_acceleration) trial = accelerated(problem, model, J, step, trial, expansion);
       // predicted decrease of the local quadratic model for the step taken: where the geodesic
       // correction goes against that model, the gain ratio says so and the damping grows (Fig.
-      // 5, measured without the start's reuse below: 21 iterations and 31 factorizations,
-      // against 22 and 43 with the Gauss-Newton step's prediction, whose longer steps cost the
-      // trial solves more Newton steps)
+      // 5: 21 iterations against 22, and 10 factorizations fewer, than with the Gauss-Newton
+      // step's prediction, whose longer steps cost the trial solves more Newton steps)
       const VecX taken = trial - theta_;
       const double predicted = -(g_.dot(taken) + 0.5 * taken.dot(H * taken));
       double f;
       VecX g;
       // an unstable equilibrium counts as a failed solve (found only for a decrease: a rejected
       // trial costs no factorization at its solution)
-      const bool solved = problem.evaluate_trial(trial, &f, acceleration.size() > 0 ? &acceleration : nullptr) &&
+      const bool solved = problem.evaluate_trial(trial, &f, expansion.acceleration.size() > 0 ? &expansion : nullptr) &&
                           (!(f < f_) || problem.finish_trial(&g, true));
       if (solved && f < f_) {
         const double rho = predicted > 0 ? (f_ - f) / predicted : 0.0;
@@ -438,16 +435,14 @@ class LevenbergMarquardt final : public ThetaOptimizer {
   }
 
  private:
-  // trial = theta + v (v = step, Gauss-Newton's) corrected to theta + v + a / 2 where the
-  // correction is small enough; trial itself otherwise. The scene is at the current point.
-  // `acceleration` gets the equilibrium's second derivative along v where the trial's start can
-  // take it for its own (the trial is theta + v, or its correction small), else stays empty.
+  // trial = theta + v (v = step: the damped Gauss-Newton step, cut to max_step and clamped into
+  // the bounds) corrected to theta + v + a / 2 where the correction is small enough; trial itself
+  // otherwise. The scene is at the current point. `expansion` gets the equilibrium's along v.
   VecX accelerated(ReducedProblem& problem, const Eigen::LDLT<MatX>& model, const MatX& J, const VecX& step,
-                   const VecX& trial, VecX& acceleration) {
+                   const VecX& trial, PathExpansion& expansion) {
     if (problem.objective().num_residuals() == 0) return trial;
     const double length = step.norm();  // > 0: the caller's step moves
-    VecX along;
-    const VecX r2 = problem.residual_acceleration(step, &along);
+    const VecX r2 = problem.residual_acceleration(step, &expansion);
     if (r2.size() == 0) return trial;  // no second-order expansion here (see residual_acceleration)
     const VecX a = -model.solve(J.transpose() * r2);
     const double ratio = 2.0 * a.norm() / length;
@@ -459,9 +454,6 @@ class LevenbergMarquardt final : public ThetaOptimizer {
       const VecX moved = problem.clamp(theta_ + corrected);
       if ((moved - theta_).cwiseAbs().maxCoeff() > 0.0) out = moved;
     }
-    // the equilibrium's acceleration along the step taken, d = v + a / 2, is along's up to the
-    // cross term, relatively about |a| / |v| = ratio / 2 of it
-    if (out == trial || ratio <= kReusedAccelerationRatio) acceleration = std::move(along);
     return out;
   }
   double mu_ = -1.0;

@@ -51,10 +51,12 @@ struct OptimizerOptions {
   /// the equilibrium path's own second-order expansion (ReducedProblem::residual_acceleration: two
   /// force evaluations and a back-substitution, no statics solve), whose expansion the trial's
   /// second-order start then reuses where the correction is small. Measured on the default bar:
-  /// Fig. 5 29 -> 21 iterations (44 -> 33 factorizations, about 20 % less CPU time; the 2 cm
-  /// re-target and Fig. 4 about the same); twenty node and centre-line problems 1087 -> 765
-  /// iterations, two that ran out of 200 iterations creeping along such a valley (gain ratio 0.6
-  /// at every step) converging in 20 and 171, two others 1.6x slower.
+  /// Fig. 5 29 -> 21 iterations (44 -> 33 factorizations, about 20 % less CPU time), Fig. 4
+  /// 11 -> 9 (24 -> 21), the 2 cm re-target 11 -> 11 (the same CPU time within 5 %); twenty node
+  /// and centre-line problems 1087 -> 765 iterations, two that ran out of 200 iterations creeping
+  /// along such a valley (gain ratio 0.6 at every step) converging in 20 and 171, two others 1.6x
+  /// slower. Not taken where a term's residuals can only be evaluated at the scene's own state
+  /// (a stability barrier in the objective; ObjectiveTerm::residuals_at_any_state).
   bool geodesic_acceleration = true;
   /// The correction is taken where 2 |a| / |v| is at most this (Transtrum's alpha) and the
   /// corrected step stays within max_step: beyond it the quadratic expansion says little so far

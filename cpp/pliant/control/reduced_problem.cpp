@@ -35,9 +35,9 @@ bool ReducedProblem::evaluate(ConstRef<VecX> theta, double* f, VecX* g, bool tri
   return true;
 }
 
-bool ReducedProblem::evaluate_trial(ConstRef<VecX> theta, double* f, const VecX* acceleration) {
+bool ReducedProblem::evaluate_trial(ConstRef<VecX> theta, double* f, const PathExpansion* expansion) {
   const bool at_state = scene_.solved() && theta == scene_.theta();
-  if (!at_state && !scene_.solve_trial(theta, acceleration).converged()) return false;
+  if (!at_state && !scene_.solve_trial(theta, expansion).converged()) return false;
   *f = value();
   return true;
 }
@@ -77,10 +77,11 @@ MatX ReducedProblem::residual_jacobian() {
   return objective_.residual_jacobian(scene_.positions(), scene_.theta(), S);
 }
 
-VecX ReducedProblem::residual_acceleration(ConstRef<VecX> dtheta, VecX* acceleration) {
+VecX ReducedProblem::residual_acceleration(ConstRef<VecX> dtheta, PathExpansion* expansion) {
   PLIANT_CHECK_SIZE(dtheta.size(), scene_.theta().size(), "ReducedProblem.residual_acceleration: size of dtheta");
   if (!dtheta.allFinite()) throw_invalid("ReducedProblem.residual_acceleration: dtheta is not finite");
-  if (!objective_.residuals_at_any_state()) return VecX();
+  if (!scene_.solved()) throw std::logic_error("ReducedProblem.residual_acceleration: solve the scene first");
+  if (!objective_.residuals_at_any_state() || !scene_.solver().has_exact_factorization()) return VecX();
   EquilibriumPath path;
   try {
     path = scene_.path_derivatives(dtheta);
@@ -97,7 +98,8 @@ VecX ReducedProblem::residual_acceleration(ConstRef<VecX> dtheta, VecX* accelera
     return objective_.residuals(x + t * path.velocity + (0.5 * t * t) * path.acceleration, theta + t * dtheta);
   };
   VecX r2 = (at(h) - 2.0 * objective_.residuals(x, theta) + at(-h)) / (h * h);
-  if (acceleration != nullptr) *acceleration = std::move(path.acceleration);
+  if (!r2.allFinite() || !path.acceleration.allFinite()) return VecX();
+  if (expansion != nullptr) *expansion = PathExpansion{theta, dtheta, std::move(path.acceleration)};
   return r2;
 }
 

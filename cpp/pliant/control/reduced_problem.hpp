@@ -42,8 +42,8 @@ class ReducedProblem {
   /// Levenberg-Marquardt, whose model takes J and g = J^T r from the same factorization. Not for
   /// the quasi-Newton methods, whose secant pairs are differences of gradients and Jacobians
   /// between iterates, which such errors blur (Fig. 5, L-BFGS: 17 -> 26 iterations).
-  /// `acceleration`: see ShapeScene::solve_trial.
-  bool evaluate_trial(ConstRef<VecX> theta, double* f, const VecX* acceleration = nullptr);
+  /// `expansion`: see ShapeScene::solve_trial.
+  bool evaluate_trial(ConstRef<VecX> theta, double* f, const PathExpansion* expansion = nullptr);
   bool finish_trial(VecX* g, bool adopt = false);
   /// Whether the current state is a stable equilibrium by its exact Hessian, factorizing it
   /// unless that is held (see the class comment): the check an optimizer's result gets.
@@ -59,11 +59,13 @@ class ReducedProblem {
   /// and a back-substitution, no statics solve) by central differences of the residuals along
   /// it, exact for residuals linear in x and theta (node targets). Empty where that expansion is
   /// not available (the Hessian there not positive definite, or every probe inverting an
-  /// element), or a term's residuals can only be evaluated at the scene's state
-  /// (ObjectiveTerm::residuals_at_any_state: the stability barrier). The equilibrium's own second derivative along dtheta goes to *acceleration, if
-  /// given (a trial's second-order start, ShapeScene::solve_trial). @throws std::invalid_argument
-  /// for a wrong size or non-finite dtheta.
-  VecX residual_acceleration(ConstRef<VecX> dtheta, VecX* acceleration = nullptr);
+  /// element, or not finite), where the scene does not hold the factorization at its state
+  /// (which this would otherwise make), or where a term's residuals can only be evaluated at the
+  /// scene's state (ObjectiveTerm::residuals_at_any_state: the stability barrier). The
+  /// equilibrium's own expansion along dtheta goes to *expansion, if given (for a trial's
+  /// second-order start, ShapeScene::solve_trial). @throws std::invalid_argument for a wrong
+  /// size or non-finite dtheta, std::logic_error when the scene is not solved.
+  VecX residual_acceleration(ConstRef<VecX> dtheta, PathExpansion* expansion = nullptr);
   /// PSD approximation of the theta-Hessian of the theta-only terms at the current state.
   MatX theta_hessian() const;
   /// Mean target error (m) at the current state; NaN without targets.

@@ -124,24 +124,29 @@ StaticsSummary ShapeScene::solve(ConstRef<VecX> theta, bool continuation) {
   return s;
 }
 
-StaticsSummary ShapeScene::solve_trial(ConstRef<VecX> theta, const VecX* acceleration) {
+StaticsSummary ShapeScene::solve_trial(ConstRef<VecX> theta, const PathExpansion* expansion) {
   ensure_built();
-  if (acceleration != nullptr) {
-    PLIANT_CHECK_SIZE(acceleration->size(), x_.size(), "ShapeScene.solve_trial: size of acceleration");
-    if (!acceleration->allFinite()) throw_invalid("ShapeScene.solve_trial: acceleration is not finite");
-  }
   struct Defer {  // for this solve only, whatever it throws
     ShapeScene& scene;
-    Defer(ShapeScene& s, const VecX* acceleration) : scene(s) {
+    Defer(ShapeScene& s, const PathExpansion* expansion) : scene(s) {
       scene.solver_->set_defer_final_factorization(true);
-      scene.trial_acceleration_ = acceleration;
+      scene.trial_expansion_ = expansion;
     }
     ~Defer() {
       scene.solver_->set_defer_final_factorization(false);
-      scene.trial_acceleration_ = nullptr;
+      scene.trial_expansion_ = nullptr;
     }
-  } defer{*this, acceleration};
+  } defer{*this, expansion};
   return solve(theta, false);
+}
+
+bool ShapeScene::expansion_serves(const VecX& dtheta) const {
+  // within 1 % of the step it was computed along: the cross term ~1 % of the second-order term
+  constexpr double kSameStep = 0.01;
+  const PathExpansion* e = trial_expansion_;
+  return e != nullptr && e->theta.size() == theta_.size() && e->theta == theta_ && e->dtheta.size() == dtheta.size() &&
+         e->acceleration.size() == x_.size() && e->acceleration.allFinite() &&
+         (dtheta - e->dtheta).norm() <= kSameStep * e->dtheta.norm();
 }
 
 bool ShapeScene::check_stable(bool adopt) {
@@ -186,11 +191,13 @@ VecX ShapeScene::predicted_equilibrium(const VecX& theta) {
   if (solver_->options().prediction_order >= 2) {  // the solver's options: set_options changes them
     try {
       EquilibriumPath path;
-      if (trial_acceleration_ != nullptr) {  // given (solve_trial)
-        path.velocity = remembered_velocity(theta - theta_);
-        path.acceleration = *trial_acceleration_;
+      const VecX dtheta = theta - theta_;
+      if (expansion_serves(dtheta)) {  // offered (solve_trial), once: it was computed for this trial
+        path.velocity = remembered_velocity(dtheta);
+        path.acceleration = trial_expansion_->acceleration;
+        trial_expansion_ = nullptr;
       } else {
-        path = path_derivatives(theta - theta_);
+        path = path_derivatives(dtheta);
       }
       // where the quadratic term outgrows the linear one the expansion says little: first order
       const VecX bend = 0.5 * path.acceleration;

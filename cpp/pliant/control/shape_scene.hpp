@@ -35,6 +35,15 @@ struct EquilibriumPath {
   VecX acceleration;  ///< d2x/dt2 at t = 0 (flat 3n)
 };
 
+/// The equilibrium's second derivative along a joint step, computed at joint angles theta
+/// (ShapeScene::path_derivatives(dtheta).acceleration), offered to a trial's second-order start
+/// (ShapeScene::solve_trial).
+struct PathExpansion {
+  VecX theta;         ///< the scene's joint angles where it was computed
+  VecX dtheta;        ///< the step it is along
+  VecX acceleration;  ///< flat 3n
+};
+
 /// A stable equilibrium at the scene's joint angles (ShapeScene::find_equilibria).
 struct Equilibrium {
   VecX x;                 ///< flat 3n positions (m)
@@ -71,13 +80,13 @@ class ShapeScene {
   /// An optimizer's trial point: solve(theta, false), but a converged solve does not factorize
   /// the Hessian at its solution (StaticsSolver::set_defer_final_factorization), which a trial
   /// the line search rejects never needs. So CONVERGED does not yet say the equilibrium is
-  /// stable: check_stable() does, for a trial that is accepted. `acceleration`, if given, is the
-  /// equilibrium's second derivative along a direction close to theta - theta() at the current
-  /// state (path_derivatives(d).acceleration, e.g. along the step before a geodesic correction):
-  /// the second-order start takes it instead of computing its own along theta - theta() (two
-  /// force evaluations and a back-substitution less). @throws as solve, and
-  /// std::invalid_argument for an acceleration of the wrong size.
-  StaticsSummary solve_trial(ConstRef<VecX> theta, const VecX* acceleration = nullptr);
+  /// stable: check_stable() does, for a trial that is accepted. `expansion`, if given (the
+  /// equilibrium's acceleration along the step before a geodesic correction), stands in for the
+  /// second-order start's own along theta - theta() (two force evaluations and a
+  /// back-substitution less) where it was computed at theta() and along a step within 1 % of
+  /// theta - theta() (its cross term then about 1 % of the second-order term); otherwise, or
+  /// where it is not finite or of the wrong size, it is not used.
+  StaticsSummary solve_trial(ConstRef<VecX> theta, const PathExpansion* expansion = nullptr);
   /// Factorizes the exact Hessian at the current state unless that is held; false when it is not
   /// positive definite (an unstable equilibrium, which only solve_trial leaves as the state).
   /// With `adopt`, while the solver accepts adopted factorizations (an optimizer's run, see
@@ -237,6 +246,8 @@ class ShapeScene {
   VecX equilibrium_velocity(const VecX& dtheta) const;
   /// The same from the remembered dx/dtheta where that serves (one product), else as above.
   VecX remembered_velocity(const VecX& dtheta);
+  /// Whether the expansion offered to the trial being solved (solve_trial) serves its start along dtheta.
+  bool expansion_serves(const VecX& dtheta) const;
   /// Factorize the exact Hessian at the current state unless held. @throws std::runtime_error,
   /// naming `who`, where it is not positive definite.
   void require_factorization(const char* who);
@@ -262,7 +273,7 @@ class ShapeScene {
   std::shared_ptr<StaticsProblem> problem_;
   std::unique_ptr<StaticsSolver> solver_;
   std::function<bool()> interrupt_;
-  const VecX* trial_acceleration_ = nullptr;  // during solve_trial: its second-order start's, if given
+  const PathExpansion* trial_expansion_ = nullptr;  // during solve_trial: offered to its start, if given
   VecX x_;
   // What is known at one state (theta, x) under one set of parameters, for path_derivatives and
   // predictions: the energy gradient the solve that reached it left (the force there) and dx/dtheta

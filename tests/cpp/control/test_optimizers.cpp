@@ -242,13 +242,15 @@ TEST(ReducedProblem, ResidualAccelerationIsTheSecondDerivativeAlongTheEquilibriu
   ReducedProblem problem(*scene, objective);
   const VecX d = (VecX(4) << 0.05, -0.08, 0.1, 0.03).finished();
   const long factorizations = (scene->sensitivity(), scene->factorizations());
-  VecX acceleration;
-  const VecX r2 = problem.residual_acceleration(d, &acceleration);
+  PathExpansion expansion;
+  const VecX r2 = problem.residual_acceleration(d, &expansion);
   // no solve, no factorization, the state as it was; the equilibrium's own acceleration along d
   EXPECT_EQ(scene->factorizations(), factorizations);
   EXPECT_EQ(scene->theta(), bent);
   EXPECT_EQ(scene->positions(), x);
-  EXPECT_EQ(acceleration, scene->path_derivatives(d).acceleration);
+  EXPECT_EQ(expansion.acceleration, scene->path_derivatives(d).acceleration);
+  EXPECT_EQ(expansion.theta, bent);
+  EXPECT_EQ(expansion.dtheta, d);
   const double e = 0.05;
   ASSERT_TRUE(scene->solve(bent + e * d).converged());
   const VecX plus = problem.residuals();
@@ -270,38 +272,65 @@ TEST(ReducedProblem, ResidualAccelerationIsTheSecondDerivativeAlongTheEquilibriu
   EXPECT_EQ(scene->positions(), x);
 }
 
-// A trial given the equilibrium's acceleration along its own step starts where it would have
-// started computing that itself: the same equilibrium, bit for bit. A wrong one is refused.
-TEST(ShapeScene, TrialTakesAGivenAccelerationForItsStart) {
-  ReachableTargets a, b;
-  const VecX theta = 0.5 * kTrue;
-  const VecX along = b.scene->path_derivatives(theta - b.scene->theta()).acceleration;
-  ASSERT_TRUE(a.scene->solve_trial(theta).converged());
-  ASSERT_TRUE(b.scene->solve_trial(theta, &along).converged());
-  EXPECT_EQ(b.scene->positions(), a.scene->positions());
-  const VecX wrong = VecX::Zero(3);
-  EXPECT_THROW(b.scene->solve_trial(kTrue, &wrong), std::invalid_argument);
-  const VecX nan = VecX::Constant(along.size(), std::nan(""));
-  EXPECT_THROW(b.scene->solve_trial(kTrue, &nan), std::invalid_argument);
-  EXPECT_EQ(b.scene->positions(), a.scene->positions());
+// A trial offered the equilibrium's expansion along its own step starts where it would have
+// started computing that itself (the same equilibrium, bit for bit); a different expansion
+// moves the start (the same equilibrium within the statics tolerance, other bits); one along
+// another step, from other joint angles or not finite is not used.
+TEST(ShapeScene, TrialTakesAnOfferedExpansionForItsStartWhereItServes) {
+  ReachableTargets plain, offered;
+  const VecX theta0 = plain.scene->theta(), x0 = plain.scene->positions();
+  const VecX theta = 0.5 * kTrue, d = theta - theta0;
+  const PathExpansion along{theta0, d, offered.scene->path_derivatives(d).acceleration};
+  ASSERT_TRUE(plain.scene->solve_trial(theta).converged());
+  const VecX reference = plain.scene->positions();
+  auto solve_offered = [&](const PathExpansion& e) {
+    offered.scene->set_state(theta0, x0);
+    EXPECT_TRUE(offered.scene->solve_trial(theta, &e).converged());
+    return offered.scene->positions();
+  };
+  EXPECT_EQ(solve_offered(along), reference);
+  const PathExpansion halved{theta0, d, 0.5 * along.acceleration};
+  const VecX moved = solve_offered(halved);
+  EXPECT_NE(moved, reference);
+  EXPECT_LT((moved - reference).cwiseAbs().maxCoeff(), 1e-6);
+  const PathExpansion other_step{theta0, 1.1 * d, 0.5 * along.acceleration};
+  const PathExpansion other_angles{theta0 + VecX::Constant(4, 1e-3), d, 0.5 * along.acceleration};
+  const PathExpansion not_finite{theta0, d, VecX::Constant(along.acceleration.size(), std::nan(""))};
+  const PathExpansion wrong_size{theta0, d, VecX::Zero(3)};
+  for (const PathExpansion* e : {&other_step, &other_angles, &not_finite, &wrong_size})
+    EXPECT_EQ(solve_offered(*e), reference);
+  // offered to that trial only: a plain trial after it starts as a fresh scene's
+  solve_offered(halved);
+  offered.scene->set_state(theta0, x0);
+  ASSERT_TRUE(offered.scene->solve_trial(theta).converged());
+  EXPECT_EQ(offered.scene->positions(), reference);
 }
 
-// Geodesic acceleration leaves what Levenberg-Marquardt reaches as it was, and its bound is checked.
+OptimizationResult lm_on_reachable(bool geodesic, double max_ratio = OptimizerOptions{}.max_acceleration_ratio) {
+  ReachableTargets t;
+  ReducedProblem problem(*t.scene, t.objective);
+  OptimizerOptions o;
+  o.method = OptimizerMethod::GAUSS_NEWTON;
+  o.error_tolerance = 1e-7;
+  o.geodesic_acceleration = geodesic;
+  o.max_acceleration_ratio = max_ratio;
+  return minimize(problem, VecX::Zero(4), o);
+}
+
+// Geodesic acceleration changes Levenberg-Marquardt's steps, not what it reaches; with a bound
+// no correction meets it is Levenberg-Marquardt as before, bit for bit (the trials' starts and
+// the gain ratios included); the bound is checked.
 TEST(Optimizers, GeodesicAccelerationReachesWhatLevenbergMarquardtReaches) {
-  auto solve_with = [](bool geodesic) {
-    ReachableTargets t;
-    ReducedProblem problem(*t.scene, t.objective);
-    OptimizerOptions o;
-    o.method = OptimizerMethod::GAUSS_NEWTON;
-    o.error_tolerance = 1e-7;
-    o.geodesic_acceleration = geodesic;
-    return minimize(problem, VecX::Zero(4), o);
-  };
-  const OptimizationResult off = solve_with(false), on = solve_with(true);
+  const OptimizationResult off = lm_on_reachable(false), on = lm_on_reachable(true);
   ASSERT_EQ(off.status, OptimizerStatus::CONVERGED) << off.brief_report();
   ASSERT_EQ(on.status, OptimizerStatus::CONVERGED) << on.brief_report();
+  EXPECT_NE(on.theta, off.theta);  // it corrected some step
   EXPECT_LE(on.iterations, off.iterations);
   EXPECT_LT((on.theta - kTrue).cwiseAbs().maxCoeff(), 1e-3);
+  const OptimizationResult never = lm_on_reachable(true, 1e-300);
+  EXPECT_EQ(never.theta, off.theta);
+  EXPECT_EQ(never.iterations, off.iterations);
+  EXPECT_EQ(never.factorizations, off.factorizations);
   for (double bad : {0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
     OptimizerOptions o;
     o.max_acceleration_ratio = bad;
@@ -309,6 +338,24 @@ TEST(Optimizers, GeodesicAccelerationReachesWhatLevenbergMarquardtReaches) {
     EXPECT_FALSE(o.is_valid(&why)) << bad;
     EXPECT_NE(why.find("max_acceleration_ratio"), std::string::npos) << why;
   }
+}
+
+// A corrected step stays within max_step, as every step does.
+TEST(Optimizers, GeodesicAccelerationKeepsStepsWithinMaxStep) {
+  ReachableTargets t;
+  ReducedProblem problem(*t.scene, t.objective);
+  OptimizerOptions o;
+  o.method = OptimizerMethod::GAUSS_NEWTON;
+  o.max_step = 0.02;
+  auto lm = make_theta_optimizer(o);
+  ASSERT_TRUE(lm->start(problem, VecX::Zero(4)));
+  for (int it = 0; it < 30; ++it) {
+    const VecX before = lm->theta();
+    const OptimizerStatus s = lm->step(problem);
+    EXPECT_LE((lm->theta() - before).cwiseAbs().maxCoeff(), o.max_step * (1 + 1e-12)) << it;
+    if (s != OptimizerStatus::MAX_ITERATIONS) break;
+  }
+  EXPECT_LT((lm->theta() - kTrue).cwiseAbs().maxCoeff(), 1e-3);
 }
 
 INSTANTIATE_TEST_SUITE_P(Methods, EachOptimizer,
