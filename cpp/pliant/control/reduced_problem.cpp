@@ -97,7 +97,7 @@ VecX ReducedProblem::residual_acceleration(ConstRef<VecX> dtheta, PathExpansion*
   auto at = [&](double t) {
     return objective_.residuals(x + t * path.velocity + (0.5 * t * t) * path.acceleration, theta + t * dtheta);
   };
-  VecX r2 = (at(h) - 2.0 * objective_.residuals(x, theta) + at(-h)) / (h * h);
+  VecX r2 = (at(h) - 2.0 * residuals() + at(-h)) / (h * h);
   if (!r2.allFinite() || !path.acceleration.allFinite()) return VecX();
   if (expansion != nullptr) *expansion = PathExpansion{theta, dtheta, std::move(path.acceleration)};
   return r2;

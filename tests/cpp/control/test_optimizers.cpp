@@ -196,19 +196,24 @@ TEST(ReducedProblem, ConfirmStableChecksAStateWhoseAdoptedFactorizationWasDroppe
 
 // Levenberg-Marquardt adopts its accepted trials' factorizations: fewer factorizations, the same
 // result, and the scene left with the exact factorization at it (checked stable), as without.
+// Levenberg-Marquardt to 1e-7 m on ReachableTargets.
+OptimizerOptions lm_options() {
+  OptimizerOptions o;
+  o.method = OptimizerMethod::GAUSS_NEWTON;
+  o.error_tolerance = 1e-7;
+  return o;
+}
+
 TEST(Optimizers, LevenbergMarquardtAdoptsAndEndsOnTheExactFactorization) {
   auto solve_with = [](double contraction) {
     ReachableTargets t;
     StaticsOptions options = t.scene->solver().options();
     options.adopt_contraction = contraction;
     t.scene->solver().set_options(options);
-    OptimizerOptions o;
-    o.method = OptimizerMethod::GAUSS_NEWTON;
-    o.error_tolerance = 1e-7;
     OptimizationResult r;
     {
       ReducedProblem problem(*t.scene, t.objective);
-      r = minimize(problem, VecX::Zero(4), o);
+      r = minimize(problem, VecX::Zero(4), lm_options());
       EXPECT_FALSE(t.scene->solver().factorization_adopted());
       EXPECT_TRUE(t.scene->solver().has_exact_factorization());
     }
@@ -309,9 +314,7 @@ TEST(ShapeScene, TrialTakesAnOfferedExpansionForItsStartWhereItServes) {
 OptimizationResult lm_on_reachable(bool geodesic, double max_ratio = OptimizerOptions{}.max_acceleration_ratio) {
   ReachableTargets t;
   ReducedProblem problem(*t.scene, t.objective);
-  OptimizerOptions o;
-  o.method = OptimizerMethod::GAUSS_NEWTON;
-  o.error_tolerance = 1e-7;
+  OptimizerOptions o = lm_options();
   o.geodesic_acceleration = geodesic;
   o.max_acceleration_ratio = max_ratio;
   return minimize(problem, VecX::Zero(4), o);
@@ -344,8 +347,7 @@ TEST(Optimizers, GeodesicAccelerationReachesWhatLevenbergMarquardtReaches) {
 TEST(Optimizers, GeodesicAccelerationKeepsStepsWithinMaxStep) {
   ReachableTargets t;
   ReducedProblem problem(*t.scene, t.objective);
-  OptimizerOptions o;
-  o.method = OptimizerMethod::GAUSS_NEWTON;
+  OptimizerOptions o = lm_options();
   o.max_step = 0.02;
   auto lm = make_theta_optimizer(o);
   ASSERT_TRUE(lm->start(problem, VecX::Zero(4)));
