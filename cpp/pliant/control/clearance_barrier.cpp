@@ -27,21 +27,29 @@ ClearanceBarrier::ClearanceBarrier(std::shared_ptr<const RobotModel> robot, std:
   }
 }
 
-void ClearanceBarrier::contacts(const VecX& x, const VecX& theta, double margin,
-                                std::vector<std::vector<PointContact>>& out) const {
+const std::vector<std::vector<PointContact>>& ClearanceBarrier::contacts(const VecX& x, const VecX& theta,
+                                                                        double margin) const {
   PLIANT_CHECK_SIZE(x.size(), 3 * num_nodes_, "ClearanceBarrier: size of x");
   forward_kinematics(*robot_, data_, theta);
   collision_->place(data_, placed_);
-  out.resize(static_cast<size_t>(nodes_.size()));
-  for (Index k = 0; k < nodes_.size(); ++k) {
-    out[static_cast<size_t>(k)].clear();
-    collision_->spheres_near_point(placed_, x.segment<3>(3 * nodes_[k]), margin, skip_link_, out[static_cast<size_t>(k)]);
+  near_.resize(static_cast<size_t>(nodes_.size()));
+  for (auto& node : near_) node.clear();
+  if (nodes_.size() == 0) return near_;
+  // the links near the nodes' bounding box, once: most of the robot is far from the whole object
+  Vec3 lo = x.segment<3>(3 * nodes_[0]), hi = lo;
+  for (Index k = 1; k < nodes_.size(); ++k) {
+    lo = lo.cwiseMin(x.segment<3>(3 * nodes_[k]));
+    hi = hi.cwiseMax(x.segment<3>(3 * nodes_[k]));
   }
+  collision_->links_near_box(placed_, lo, hi, margin, skip_link_, near_links_);
+  if (near_links_.empty()) return near_;
+  for (Index k = 0; k < nodes_.size(); ++k)
+    collision_->spheres_near_point_on(placed_, x.segment<3>(3 * nodes_[k]), margin, near_links_, near_[static_cast<size_t>(k)]);
+  return near_;
 }
 
 double ClearanceBarrier::value(const VecX& x, const VecX& theta) const {
-  std::vector<std::vector<PointContact>> near;
-  contacts(x, theta, barrier_.activation, near);
+  const auto& near = contacts(x, theta, barrier_.activation);
   double v = 0.0;
   for (const auto& node : near)
     for (const PointContact& c : node) v += barrier_.value(c.distance.distance);
@@ -49,8 +57,7 @@ double ClearanceBarrier::value(const VecX& x, const VecX& theta) const {
 }
 
 void ClearanceBarrier::add_gradient(const VecX& x, const VecX& theta, VecX& gx, VecX& gtheta) const {
-  std::vector<std::vector<PointContact>> near;
-  contacts(x, theta, barrier_.activation, near);
+  const auto& near = contacts(x, theta, barrier_.activation);
   Mat3X Js(3, robot_->nq());
   for (Index k = 0; k < nodes_.size(); ++k)
     for (const PointContact& c : near[static_cast<size_t>(k)]) {
@@ -66,8 +73,7 @@ void ClearanceBarrier::add_gradient(const VecX& x, const VecX& theta, VecX& gx, 
 
 void ClearanceBarrier::residuals(const VecX& x, const VecX& theta, Eigen::Ref<VecX> r) const {
   PLIANT_CHECK_SIZE(r.size(), nodes_.size(), "ClearanceBarrier.residuals: size of r");
-  std::vector<std::vector<PointContact>> near;
-  contacts(x, theta, barrier_.activation, near);
+  const auto& near = contacts(x, theta, barrier_.activation);
   for (Index k = 0; k < nodes_.size(); ++k) {
     double b = 0.0;
     for (const PointContact& c : near[static_cast<size_t>(k)]) b += barrier_.value(c.distance.distance);
@@ -79,8 +85,7 @@ void ClearanceBarrier::residual_jacobian(const VecX& x, const VecX& theta, Const
   PLIANT_CHECK_SIZE(J.rows(), nodes_.size(), "ClearanceBarrier.residual_jacobian: rows of J");
   PLIANT_CHECK_SIZE(J.cols(), robot_->nq(), "ClearanceBarrier.residual_jacobian: columns of J");
   PLIANT_CHECK_SIZE(dx_dtheta.rows(), 3 * num_nodes_, "ClearanceBarrier.residual_jacobian: rows of dx_dtheta");
-  std::vector<std::vector<PointContact>> near;
-  contacts(x, theta, barrier_.activation, near);
+  const auto& near = contacts(x, theta, barrier_.activation);
   J.setZero();
   Mat3X Js(3, robot_->nq());
   for (Index k = 0; k < nodes_.size(); ++k) {
@@ -100,8 +105,7 @@ void ClearanceBarrier::residual_jacobian(const VecX& x, const VecX& theta, Const
 }
 
 Clearance ClearanceBarrier::clearance(const VecX& x, const VecX& theta) const {
-  std::vector<std::vector<PointContact>> near;
-  contacts(x, theta, 1e300, near);
+  const auto& near = contacts(x, theta, 1e300);
   Clearance out;
   for (Index k = 0; k < nodes_.size(); ++k)
     for (const PointContact& c : near[static_cast<size_t>(k)])

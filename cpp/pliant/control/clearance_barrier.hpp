@@ -54,8 +54,8 @@ class ClearanceBarrier final : public ObjectiveTerm {
   const Barrier& barrier() const { return barrier_; }
 
  private:
-  // the node-sphere contacts within the activation distance, per node, at (x, theta)
-  void contacts(const VecX& x, const VecX& theta, double margin, std::vector<std::vector<PointContact>>& out) const;
+  // the node-sphere contacts closer than margin, per node, at (x, theta); valid until the next call
+  const std::vector<std::vector<PointContact>>& contacts(const VecX& x, const VecX& theta, double margin) const;
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const CollisionModel> collision_;
   VecXi nodes_;
@@ -64,6 +64,8 @@ class ClearanceBarrier final : public ObjectiveTerm {
   Barrier barrier_;
   mutable RobotData data_;
   mutable PlacedSpheres placed_;
+  mutable std::vector<std::vector<PointContact>> near_;  // contacts()' buffers, kept between calls
+  mutable std::vector<int> near_links_;
 };
 
 }  // namespace pliant

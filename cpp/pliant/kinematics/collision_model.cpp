@@ -251,17 +251,43 @@ void CollisionModel::place(const RobotData& data, PlacedSpheres& out) const {
 void CollisionModel::spheres_near_point(const PlacedSpheres& placed, const Vec3& p, double margin,
                                         const std::vector<char>& skip_link, std::vector<PointContact>& out) const {
   for (size_t e = 0; e < extents_.size(); ++e) {
+    if (!skip_link.empty() && skip_link[static_cast<size_t>(extents_[e].link)]) continue;
+    spheres_of_extent_near_point(placed, e, p, margin, out);
+  }
+}
+
+void CollisionModel::links_near_box(const PlacedSpheres& placed, const Vec3& lo, const Vec3& hi, double margin,
+                                    const std::vector<char>& skip_link, std::vector<int>& out) const {
+  out.clear();
+  for (size_t e = 0; e < extents_.size(); ++e) {
     const LinkExtent& extent = extents_[e];
     if (!skip_link.empty() && skip_link[static_cast<size_t>(extent.link)]) continue;
-    if (sphere_distance(p, 0.0, placed.extent_centers[e], extent.radius).distance >= margin) continue;
-    for (int b = extent.first; b < extent.last; ++b) {
-      if (sphere_distance(p, 0.0, placed.bound_centers[static_cast<size_t>(b)], bounds_[static_cast<size_t>(b)].radius).distance >= margin)
-        continue;
-      for (int s : bounds_[static_cast<size_t>(b)].spheres) {
-        const SphereDistance sd =
-            sphere_distance(p, 0.0, placed.centers[static_cast<size_t>(s)], spheres_[static_cast<size_t>(s)].radius);
-        if (sd.distance < margin) out.push_back({s, sd});
-      }
+    // the box's point nearest the extent's centre is no farther from it than any point of the
+    // box, componentwise and so (rounding being monotone) in the computed norm as well: a link
+    // ruled out here is one spheres_near_point would skip for every point of the box
+    const Vec3& c = placed.extent_centers[e];
+    const Vec3 nearest = c.cwiseMax(lo).cwiseMin(hi);
+    if (sphere_distance(nearest, 0.0, c, extent.radius).distance >= margin) continue;
+    out.push_back(static_cast<int>(e));
+  }
+}
+
+void CollisionModel::spheres_near_point_on(const PlacedSpheres& placed, const Vec3& p, double margin,
+                                           const std::vector<int>& links, std::vector<PointContact>& out) const {
+  for (int e : links) spheres_of_extent_near_point(placed, static_cast<size_t>(e), p, margin, out);
+}
+
+void CollisionModel::spheres_of_extent_near_point(const PlacedSpheres& placed, size_t e, const Vec3& p, double margin,
+                                                  std::vector<PointContact>& out) const {
+  const LinkExtent& extent = extents_[e];
+  if (sphere_distance(p, 0.0, placed.extent_centers[e], extent.radius).distance >= margin) return;
+  for (int b = extent.first; b < extent.last; ++b) {
+    if (sphere_distance(p, 0.0, placed.bound_centers[static_cast<size_t>(b)], bounds_[static_cast<size_t>(b)].radius).distance >= margin)
+      continue;
+    for (int s : bounds_[static_cast<size_t>(b)].spheres) {
+      const SphereDistance sd =
+          sphere_distance(p, 0.0, placed.centers[static_cast<size_t>(s)], spheres_[static_cast<size_t>(s)].radius);
+      if (sd.distance < margin) out.push_back({s, sd});
     }
   }
 }

@@ -102,6 +102,15 @@ class CollisionModel {
   /// bounding spheres are farther than margin are skipped whole.
   void spheres_near_point(const PlacedSpheres& placed, const Vec3& p, double margin, const std::vector<char>& skip_link,
                           std::vector<PointContact>& out) const;
+  /// The links (indices into the placed extents) that may carry a sphere closer than margin to
+  /// some point of the axis-aligned box [lo, hi], skip_link as above, into out: a whole point
+  /// set's broad phase, so that each of its points looks at those links only.
+  void links_near_box(const PlacedSpheres& placed, const Vec3& lo, const Vec3& hi, double margin,
+                      const std::vector<char>& skip_link, std::vector<int>& out) const;
+  /// spheres_near_point over the links links_near_box gave for a box holding p: the same
+  /// contacts in the same order, without looking at the links that box rules out.
+  void spheres_near_point_on(const PlacedSpheres& placed, const Vec3& p, double margin, const std::vector<int>& links,
+                             std::vector<PointContact>& out) const;
 
  private:
   struct LinkBound {  // a sphere around a cluster of spheres of one link, in its frame
@@ -116,6 +125,9 @@ class CollisionModel {
     double radius = 0.0;
     int first = 0, last = 0;
   };
+  // the spheres of extents_[e] closer than margin to p, appended to out
+  void spheres_of_extent_near_point(const PlacedSpheres& placed, size_t e, const Vec3& p, double margin,
+                                    std::vector<PointContact>& out) const;
   struct PairBlock {  // the pairs [begin, end) between the spheres of two clusters
     int bound_a = -1, bound_b = -1;
     int begin = 0, end = 0;

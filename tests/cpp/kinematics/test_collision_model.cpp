@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <initializer_list>
 #include <random>
 #include <set>
 
@@ -33,6 +34,20 @@ sphere r1 0.15 0 0 0.04
 sphere r2 0.15 0 0 0.04
 ignore base r2
 )";
+
+// spheres_per_link random spheres on each of the links, about their frames' origins
+std::vector<CollisionSphere> random_spheres(const RobotModel& m, std::initializer_list<const char*> links,
+                                            int spheres_per_link, std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(-0.15, 0.15), r(0.01, 0.05);
+  std::vector<CollisionSphere> spheres;
+  for (const char* link : links)
+    for (int k = 0; k < spheres_per_link; ++k) spheres.push_back({m.link_index(link), Vec3(u(rng), u(rng), u(rng)), r(rng)});
+  return spheres;
+}
+
+// the clustered tests' poses of the two arms
+const double kPoseAngles[] = {-1.5, 0.0, 0.8, 2.5};
+VecX pose(double a) { return (VecX(4) << a, 1.0 - a, -0.5 * a, a).finished(); }
 
 TEST(CollisionModel, PairsSkipSameBodyAdjacentAndIgnored) {
   const RobotModel m = load_urdf_string(kTwoArms);
@@ -83,17 +98,13 @@ TEST(CollisionModel, ClusteredLinksSkipNothingWithinTheMargin) {
   // pair and every point contact within the margin
   const RobotModel m = load_urdf_string(kTwoArms);
   std::mt19937 rng(3);
-  std::uniform_real_distribution<double> u(-0.15, 0.15), r(0.01, 0.05);
-  std::vector<CollisionSphere> spheres;
-  for (const char* link : {"base", "l2", "ltool", "r2"})
-    for (int k = 0; k < 40; ++k) spheres.push_back({m.link_index(link), Vec3(u(rng), u(rng), u(rng)), r(rng)});
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  const std::vector<CollisionSphere> spheres = random_spheres(m, {"base", "l2", "ltool", "r2"}, 40, rng);
   const CollisionModel c(m, spheres);
   RobotData d(m);
   PlacedSpheres placed;
-  for (double a : {-1.5, 0.0, 0.8, 2.5}) {
-    VecX q(4);
-    q << a, 1.0 - a, -0.5 * a, a;
-    forward_kinematics(m, d, q);
+  for (double a : kPoseAngles) {
+    forward_kinematics(m, d, pose(a));
     VecX all(c.num_pairs());
     c.distances(d, all);
     for (double margin : {-0.05, 0.0, 0.03, 0.2}) {
@@ -117,6 +128,57 @@ TEST(CollisionModel, ClusteredLinksSkipNothingWithinTheMargin) {
       EXPECT_EQ(got, expected);
     }
   }
+}
+
+TEST(CollisionModel, BoxBroadPhaseKeepsEveryPointContact) {
+  // the links ruled out for a box of points hold no sphere within the margin of any of them: the
+  // contacts of each point are those of the full query, bit for bit and in the same order. On
+  // the one-sphere-a-link model a link's bound is its sphere, so a grid over the box (corners
+  // included) finds any link the broad phase would wrongly rule out
+  const RobotModel m = load_urdf_string(kTwoArms);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  const std::vector<CollisionSphere> many = random_spheres(m, {"base", "l1", "l2", "ltool", "r1", "r2"}, 20, rng);
+  std::vector<char> skip(static_cast<size_t>(m.num_links()), 0);
+  skip[static_cast<size_t>(m.link_index("r1"))] = 1;
+  int ruled_out = 0, contacts = 0;
+  for (const CollisionModel& c : {CollisionModel::from_string(m, kSpheres), CollisionModel(m, many)}) {
+    RobotData d(m);
+    PlacedSpheres placed;
+    for (double a : kPoseAngles) {
+      forward_kinematics(m, d, pose(a));
+      c.place(d, placed);
+      for (int box = 0; box < 12; ++box) {
+        const Vec3 lo(2 * u(rng) + 0.3, 2 * u(rng), u(rng));
+        const Vec3 hi = lo + Vec3(0.1 + u(rng), 0.1 + u(rng), 0.1 + u(rng)).cwiseAbs();
+        std::vector<Vec3> points;
+        for (int i = 0; i <= 6; ++i)
+          for (int j = 0; j <= 6; ++j)
+            for (int k = 0; k <= 6; ++k)
+              points.push_back(lo + (hi - lo).cwiseProduct(Vec3(i, j, k) / 6.0));
+        for (double margin : {0.0, 0.03, 0.1, 0.2}) {
+          std::vector<int> links, all;
+          c.links_near_box(placed, lo, hi, margin, skip, links);
+          c.links_near_box(placed, lo, hi, 1e300, skip, all);
+          ruled_out += static_cast<int>(all.size() - links.size());
+          for (const Vec3& p : points) {
+            std::vector<PointContact> full, boxed;
+            c.spheres_near_point(placed, p, margin, skip, full);
+            c.spheres_near_point_on(placed, p, margin, links, boxed);
+            ASSERT_EQ(boxed.size(), full.size()) << "margin " << margin;
+            for (size_t k = 0; k < full.size(); ++k) {
+              EXPECT_EQ(boxed[k].sphere, full[k].sphere);
+              EXPECT_EQ(boxed[k].distance.distance, full[k].distance.distance);
+              EXPECT_NE(c.spheres()[static_cast<size_t>(full[k].sphere)].link, m.link_index("r1"));
+            }
+            contacts += static_cast<int>(full.size());
+          }
+        }
+      }
+    }
+  }
+  EXPECT_GT(ruled_out, 0);  // the broad phase did rule links out
+  EXPECT_GT(contacts, 0);   // and points did have contacts to keep
 }
 
 TEST(CollisionModel, SphereDistanceKernel) {
