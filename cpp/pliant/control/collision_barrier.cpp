@@ -12,53 +12,57 @@ CollisionBarrier::CollisionBarrier(std::shared_ptr<const RobotModel> robot, std:
     throw_invalid("CollisionBarrier: barrier needs smoothing > 0 and stiffness >= 0");
 }
 
-VecX CollisionBarrier::distances(const VecX& theta) const {
+void CollisionBarrier::place_robot(const VecX& theta) const {
+  if (placed_at_.size() == theta.size() && placed_at_ == theta) return;
   forward_kinematics(*robot_, data_, theta);
+  placed_at_ = theta;
+}
+
+VecX CollisionBarrier::distances(const VecX& theta) const {
+  place_robot(theta);
   VecX d(collision_->num_pairs());
   collision_->distances(data_, d);
   return d;
 }
 
+const CollisionBarrier::Active& CollisionBarrier::active_at(const VecX& theta, bool gradients) const {
+  if (!(active_.theta.size() == theta.size() && active_.theta == theta)) {
+    place_robot(theta);
+    // the barrier is zero beyond its activation distance: only the near pairs count
+    active_.near = collision_->contacts_within(data_, barrier_.activation);
+    active_.theta = theta;
+    active_.has_gradients = false;
+  }
+  if (gradients && !active_.has_gradients) {
+    place_robot(theta);
+    active_.gradients.resize(static_cast<Index>(active_.near.size()), robot_->nq());
+    VecX g(robot_->nq());
+    for (size_t k = 0; k < active_.near.size(); ++k) {
+      collision_->pair_gradient(*robot_, data_, active_.near[k].pair, g);
+      active_.gradients.row(static_cast<Index>(k)) = g.transpose();
+    }
+    active_.has_gradients = true;
+  }
+  return active_;
+}
+
 double CollisionBarrier::value(const VecX&, const VecX& theta) const {
-  // the barrier is zero beyond its activation distance: only the near pairs count
-  forward_kinematics(*robot_, data_, theta);
   double v = 0.0;
-  for (const SphereContact& c : collision_->contacts_within(data_, barrier_.activation)) v += barrier_.value(c.distance.distance);
+  for (const SphereContact& c : active_at(theta, false).near) v += barrier_.value(c.distance.distance);
   return weight_ * v;
 }
 
-void CollisionBarrier::active_gradients(const VecX& theta, std::vector<int>& pairs, std::vector<double>& d,
-                                        MatX& grads) const {
-  forward_kinematics(*robot_, data_, theta);
-  const std::vector<SphereContact> near = collision_->contacts_within(data_, barrier_.activation);
-  pairs.clear();
-  d.clear();
-  grads.resize(static_cast<Index>(near.size()), robot_->nq());
-  VecX g(robot_->nq());
-  for (size_t k = 0; k < near.size(); ++k) {
-    pairs.push_back(near[k].pair);
-    d.push_back(near[k].distance.distance);
-    collision_->pair_gradient(*robot_, data_, near[k].pair, g);
-    grads.row(static_cast<Index>(k)) = g.transpose();
-  }
-}
-
 void CollisionBarrier::add_gradient(const VecX&, const VecX& theta, VecX&, VecX& gtheta) const {
-  std::vector<int> pairs;
-  std::vector<double> d;
-  MatX G;
-  active_gradients(theta, pairs, d, G);
-  for (size_t k = 0; k < pairs.size(); ++k) gtheta += weight_ * barrier_.derivative(d[k]) * G.row(static_cast<Index>(k)).transpose();
+  const Active& a = active_at(theta, true);
+  for (size_t k = 0; k < a.near.size(); ++k)
+    gtheta += weight_ * barrier_.derivative(a.near[k].distance.distance) * a.gradients.row(static_cast<Index>(k)).transpose();
 }
 
 void CollisionBarrier::add_theta_hessian(const VecX& theta, MatX& H) const {
-  std::vector<int> pairs;
-  std::vector<double> d;
-  MatX G;
-  active_gradients(theta, pairs, d, G);
-  for (size_t k = 0; k < pairs.size(); ++k) {
-    const auto g = G.row(static_cast<Index>(k));
-    H += weight_ * barrier_.second_derivative(d[k]) * g.transpose() * g;
+  const Active& a = active_at(theta, true);
+  for (size_t k = 0; k < a.near.size(); ++k) {
+    const auto g = a.gradients.row(static_cast<Index>(k));
+    H += weight_ * barrier_.second_derivative(a.near[k].distance.distance) * g.transpose() * g;
   }
 }
 

@@ -31,12 +31,23 @@ class CollisionBarrier final : public ObjectiveTerm {
   const Barrier& barrier() const { return barrier_; }
 
  private:
-  // gradient of d_p for the pairs within the activation distance
-  void active_gradients(const VecX& theta, std::vector<int>& pairs, std::vector<double>& d, MatX& grads) const;
+  // The pairs within the activation distance at theta, and (gradients) the gradient of each
+  // one's distance in its row: kept for the last theta, which an optimizer asks about up to three
+  // times (a trial's value, then the gradient and the Hessian once it is accepted).
+  struct Active {
+    VecX theta;
+    std::vector<SphereContact> near;
+    bool has_gradients = false;
+    MatX gradients;
+  };
+  const Active& active_at(const VecX& theta, bool gradients) const;
+  void place_robot(const VecX& theta) const;
   std::shared_ptr<const RobotModel> robot_;
   std::shared_ptr<const CollisionModel> collision_;
   Barrier barrier_;
   mutable RobotData data_;
+  mutable VecX placed_at_;  // the theta data_ holds the kinematics of
+  mutable Active active_;
 };
 
 }  // namespace pliant

@@ -94,12 +94,21 @@ TEST(ObjectiveDerivatives, SmoothnessGradientAndExactHessian) {
   EXPECT_LT(relative_error(term_theta_hessian(t, b.theta), fd), 1e-7);
 }
 
-TEST(ObjectiveDerivatives, CollisionBarrierGradientAndGaussNewtonHessian) {
+// the bent bar's hands, one sphere each, 0.05 m of activation: the pair is on the barrier
+struct HandsBarrier {
   const BentBar b;
-  const auto robot = b.scene->robot_ptr();
-  const auto spheres = testing::hand_spheres(*robot);
+  const std::shared_ptr<const RobotModel> robot = b.scene->robot_ptr();
+  const std::shared_ptr<const CollisionModel> spheres = testing::hand_spheres(*robot);
   const Barrier barrier{1e3, 0.05, 0.02};
-  const CollisionBarrier t(robot, spheres, barrier);
+  CollisionBarrier make() const { return CollisionBarrier(robot, spheres, barrier); }
+};
+
+TEST(ObjectiveDerivatives, CollisionBarrierGradientAndGaussNewtonHessian) {
+  const HandsBarrier h;
+  const BentBar& b = h.b;
+  const auto& spheres = h.spheres;
+  const Barrier& barrier = h.barrier;
+  const CollisionBarrier t = h.make();
   ASSERT_EQ(spheres->num_pairs(), 1);
   const double d = t.distances(b.theta)[0];
   ASSERT_GT(d, 0.0);
@@ -125,6 +134,28 @@ TEST(ObjectiveDerivatives, CollisionBarrierGradientAndGaussNewtonHessian) {
   EXPECT_LT(relative_error(H_exact, full), 1e-4) << "H + b' hess d\n" << H_exact << "\nfd\n" << full;
   // and it is positive semi-definite, as the optimizers need
   EXPECT_GE(Eigen::SelfAdjointEigenSolver<MatX>(H).eigenvalues().minCoeff(), -1e-9 * H.norm());
+}
+
+TEST(ObjectiveDerivatives, CollisionBarrierKeepsNothingStaleBetweenJointAngles) {
+  // what it keeps for the last joint angles: asked in any order, at any angles (distances() at
+  // others in between), the same bits as a term asked once there
+  const HandsBarrier h;
+  const BentBar& b = h.b;
+  const CollisionBarrier kept = h.make();
+  const VecX near = b.theta, nearer = b.theta + VecX::Constant(4, 0.01), far = VecX::Constant(4, -0.4);
+  ASSERT_GT(kept.distances(far)[0], h.barrier.activation);  // inactive there
+  for (const VecX& q : {near, nearer, near, far, nearer, nearer, near}) {
+    const CollisionBarrier fresh = h.make();
+    (void)kept.distances(far);
+    const double v = kept.value(b.x, q);
+    const VecX g = term_theta_gradient(kept, b.x, q);
+    const MatX H = term_theta_hessian(kept, q);
+    EXPECT_EQ(kept.value(b.x, q), v);
+    EXPECT_EQ(v, fresh.value(b.x, q));
+    EXPECT_EQ(g, term_theta_gradient(fresh, b.x, q));
+    EXPECT_EQ(H, term_theta_hessian(h.make(), q));
+    EXPECT_EQ(q == far, v == 0.0);
+  }
 }
 
 }  // namespace
