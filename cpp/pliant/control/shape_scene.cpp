@@ -163,12 +163,12 @@ StaticsSummary ShapeScene::solve_from_state(const VecX& theta) {
   if (solved_ && theta != theta_ && solver_->has_exact_factorization() && grips_.theta() == theta_ &&
       solver_->positions() == x_) {
     predicted = predicted_equilibrium(theta);
-    if (!predicted.allFinite() || !problem_->is_admissible(predicted, nullptr)) predicted.resize(0);
+    if (!predicted.allFinite()) predicted.resize(0);  // an inverted one the solver refuses (INVALID_START), below
   }
   grips_.set_theta(theta);
   StaticsSummary s = predicted.size() > 0 ? solver_->solve(as_positions(predicted)) : solver_->solve();
   if (!s.converged() && predicted.size() > 0 && s.status != StaticsStatus::INTERRUPTED) {
-    solver_->set_positions(as_positions(x_));  // the prediction misled Newton: start where we are
+    solver_->set_positions(as_positions(x_));  // the prediction misled Newton or was refused: start where we are
     s = solver_->solve();
   }
   keep_if_converged(theta, s);
@@ -479,12 +479,13 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
   } targets{grips_, theta_};
   const VecX at = here.gradient.size() > 0 ? here.gradient : problem_->gradient(x_);
   for (int halving = 0; halving <= 10; ++halving, h *= 0.5) {
-    const VecX plus = x_ + h * path.velocity, minus = x_ - h * path.velocity;
-    if (!problem_->is_admissible(plus, nullptr) || !problem_->is_admissible(minus, nullptr)) continue;
+    // the gradient at a state with an inverted element is NaN, which is the admissibility test
     grips_.set_theta(theta_ + h * dtheta);
-    VecX second = problem_->gradient(plus);
+    VecX second = problem_->gradient(x_ + h * path.velocity);
+    if (!second.allFinite()) continue;
     grips_.set_theta(theta_ - h * dtheta);
-    second += problem_->gradient(minus);
+    second += problem_->gradient(x_ - h * path.velocity);
+    if (!second.allFinite()) continue;
     second -= 2.0 * at;
     // Phi = -dE/dx, so Phi'' = -(second) / h^2
     path.acceleration = solver_->solve_with_hessian(second * (-1.0 / (h * h))).col(0);

@@ -26,7 +26,7 @@ class StaticsProblem {
 
   /// Total energy (J); +infinity where some term is undefined (an inverted element).
   double value(const VecX& x) const;
-  /// dE/dx (N), size 3n.
+  /// dE/dx (N), size 3n; all NaN where some term is undefined (an inverted element).
   VecX gradient(const VecX& x) const;
   /// Assemble d2E/dx2 into the frozen pattern and return it (upper triangle).
   const BlockAssembler& assemble_hessian(const VecX& x, bool project_psd);

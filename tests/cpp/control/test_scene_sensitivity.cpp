@@ -170,6 +170,30 @@ TEST(ShapeScene, SecondOrderStartReachesTheSameEquilibriumWithFewerFactorization
   EXPECT_LT((x2 - x1).cwiseAbs().maxCoeff(), 1e-6);
 }
 
+TEST(ShapeScene, AnInvertedPredictionStartsTheSolveWhereTheSceneIs) {
+  // a 5 rad shoulder swing: both the first- and the second-order start invert elements; the
+  // solver refuses that start and Newton goes from the equilibrium the scene holds
+  const VecX step = (VecX(4) << 5.0, 0.0, 0.0, 0.0).finished();
+  auto scene = bar_scene();
+  ASSERT_TRUE(scene->solve(kBent).converged());
+  const VecX x = scene->positions();
+  const MatX S = scene->sensitivity();
+  const EquilibriumPath path = scene->path_derivatives(step);
+  ASSERT_FALSE(scene->problem().is_admissible(x + S * step, nullptr));
+  ASSERT_FALSE(scene->problem().is_admissible(x + S * step + 0.5 * path.acceleration, nullptr));
+  const StaticsSummary s = scene->solve(kBent + step, false);
+  ASSERT_TRUE(s.converged()) << s.brief_report();
+  EXPECT_EQ(scene->theta(), kBent + step);
+  // its first residual is the force at the old equilibrium with the grips moved
+  auto at_old = bar_scene();
+  at_old->set_state(kBent + step, x);
+  const VecX g = at_old->problem().gradient(x);
+  double force = 0.0;
+  for (Index i = 0; i < g.size() / 3; ++i) force = std::max(force, g.segment<3>(3 * i).norm());
+  ASSERT_FALSE(s.residual_history.empty());
+  EXPECT_NEAR(s.residual_history.front(), force, 1e-12 * force);
+}
+
 TEST(ShapeScene, AFailedSolveKeepsTheLastConvergedState) {
   auto scene = bar_scene();
   ASSERT_TRUE(scene->solve(kBent).converged());
