@@ -10,7 +10,8 @@
   to 1% of the final error, and the peak memory of a process running only that case.
 
 Every optimizer row gives wall time, process CPU time and the CPU time of the thread that runs the
-optimizer (the rest is the element loops' worker threads), all three of the optimizer alone: the
+optimizer (the rest is the element loops' worker threads), all three of one call of
+pliant.control.minimize as a user makes it, its physics check of the result included: the
 solve that puts the scene back at its start is outside the clocks (medians of --repeats runs; iterations
 and solves are the same each run), the statics factorizations per outer iteration, and the CPU time
 per iteration over its physical limit: one factorization and the nq back-substitutions of dx/dtheta
@@ -57,18 +58,18 @@ def physical_limit_ms(scene) -> float:
 
 def timed(run, repeats: int, prepare=None):
     """(result of the last run, median wall s, median process CPU s, median CPU s of the calling
-    thread alone) of `repeats` calls of run(): the calling thread runs the optimizer, the rest is
-    the element loops' worker threads. With `prepare`, each run is run(prepare()), prepare()
-    outside the clocks (e.g. the solve that puts the scene back at its start): the CPU times
-    then cover what the wall time (the result's own) covers."""
+    thread alone) of `repeats` calls of run(), the three clocks around the same call: the calling
+    thread runs the optimizer, the rest is the element loops' worker threads. With `prepare`,
+    each run is run(prepare()), prepare() outside the clocks (e.g. the solve that puts the scene
+    back at its start)."""
     walls, cpus, threads, r = [], [], [], None
     for _ in range(max(1, repeats)):
         ready = prepare() if prepare is not None else None
-        c0, t0 = time.process_time(), time.thread_time()
+        w0, c0, t0 = time.perf_counter(), time.process_time(), time.thread_time()
         r = run(ready) if prepare is not None else run()
         cpus.append(time.process_time() - c0)
         threads.append(time.thread_time() - t0)
-        walls.append(r.wall_time)
+        walls.append(time.perf_counter() - w0)
     return r, statistics.median(walls), statistics.median(cpus), statistics.median(threads)
 
 
@@ -158,11 +159,11 @@ def run(quick: bool = False, repeats: int = 3) -> list[dict]:
 
 def scaling_case(cells: int) -> dict:
     scene = scenes.yumi_bar(mesh=make_bar(cells))
-    r, _, cpu, own = timed(lambda start: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25,
-                                                   start=start)[0], 1, lambda: fig5_start(scene))
+    r, wall, cpu, own = timed(lambda start: fig5_case(scene, "gauss_newton", max_iterations=60 if cells < 12 else 25,
+                                                      start=start)[0], 1, lambda: fig5_start(scene))
     limit = physical_limit_ms(scene)
-    return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r, r.wall_time, cpu, limit,
-                {"ms_per_iteration": r.wall_time / max(1, r.iterations) * 1e3,
+    return _row(f"scaling fig5, {scene.mesh.num_tets} tets", "gauss_newton", r, wall, cpu, limit,
+                {"ms_per_iteration": wall / max(1, r.iterations) * 1e3,
                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}, thread_cpu=own)
 
 

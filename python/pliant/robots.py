@@ -249,7 +249,7 @@ class Robot:
         """(signed distance, link a, link b) of the closest checked sphere pair at q."""
         d = self.collision_distances(q)
         k = int(np.argmin(d))
-        i, j = self.collision.pairs[k]
+        i, j = self.collision.pair(k)
         names = self.link_names
         return float(d[k]), names[self.collision.spheres[i].link], names[self.collision.spheres[j].link]
 

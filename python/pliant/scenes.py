@@ -125,6 +125,7 @@ class Scene:
     name: str = "scene"
     axis: np.ndarray | None = None  #: world rest axis of a bar (for centre-line targets)
     info: dict = field(default_factory=dict)
+    _surface: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def theta0(self) -> np.ndarray:
@@ -190,11 +191,16 @@ class Scene:
         if self.robot.collision is None:
             raise ValueError("the robot has no collision model")
         b = control.ClearanceBarrier.default_barrier() if barrier is None else barrier
-        surface = np.unique(np.asarray(self.mesh.boundary_faces()).reshape(-1))
-        nodes = np.setdiff1d(surface, np.asarray(self.core.grip_nodes)).astype(np.int64)
+        nodes = np.setdiff1d(self._surface_nodes(), np.asarray(self.core.grip_nodes)).astype(np.int64)
         grip_links = list(self.core.grip_links())
         return control.ClearanceBarrier(self.robot.model, self.robot.collision, nodes, self.mesh.num_nodes,
                                         grip_links, b)
+
+    def _surface_nodes(self) -> np.ndarray:
+        # the mesh's boundary nodes, found once per mesh (validate asks at every check)
+        if self._surface is None or self._surface[0] is not self.mesh:
+            self._surface = (self.mesh, np.unique(np.asarray(self.mesh.boundary_faces()).reshape(-1)))
+        return self._surface[1]
 
     def stability_barrier(self, threshold: float, stiffness: float | None = None) -> control.StabilityBarrier:
         """A barrier keeping the stability margin (softest-mode eigenvalue, 1/s^2) above

@@ -785,23 +785,22 @@ def test_coarse_to_fine_reaches_the_fine_optimum_in_a_few_fine_iterations():
     assert r.cpu_time > 0 and r.wall_time > 0
 
 
-def test_bench_timing_leaves_the_preparation_out_of_the_cpu_time():
-    # the wall time is the optimizer's own (result.wall_time): the CPU time beside it must cover
-    # the same, not also the solve that puts the scene back at its start
-    import types
-
+def test_bench_timing_leaves_the_preparation_out_of_every_clock():
+    # wall, process CPU and thread CPU all cover the call alone, not the solve that puts the scene
+    # back at its start (here a 0.4 s CPU burn; the call burns 0.02 s)
     from pliant.bench_control import timed
 
-    def burn():
-        end = time.process_time() + 0.2
+    def burn(seconds):
+        end = time.process_time() + seconds
         while time.process_time() < end:
             pass
-        return "ready"
 
     seen = []
-    r, wall, cpu, own = timed(lambda ready: seen.append(ready) or types.SimpleNamespace(wall_time=0.001), 2, burn)
-    assert seen == ["ready", "ready"] and wall == 0.001
-    assert cpu < 0.1 and own < 0.1, (cpu, own)
+    r, wall, cpu, own = timed(lambda ready: seen.append(ready) or burn(0.02) or "result", 2,
+                              lambda: burn(0.4) or "ready")
+    assert seen == ["ready", "ready"] and r == "result"
+    assert 0.02 <= cpu < 0.2 and 0.02 <= own < 0.2, (cpu, own)
+    assert 0.02 <= wall < 0.4, wall  # the call's own, however loaded the machine
 
 
 def test_bench_control_rows_give_cpu_time_factorizations_and_the_physical_limit():

@@ -105,15 +105,23 @@ void ClearanceBarrier::residual_jacobian(const VecX& x, const VecX& theta, Const
 }
 
 Clearance ClearanceBarrier::clearance(const VecX& x, const VecX& theta) const {
-  const auto& near = contacts(x, theta, 1e300);
+  PLIANT_CHECK_SIZE(x.size(), 3 * num_nodes_, "ClearanceBarrier: size of x");
+  forward_kinematics(*robot_, data_, theta);
+  collision_->place(data_, placed_);
+  // the closest pair so far bounds the search for the next node's: only nearer spheres are
+  // collected (the first strict minimum in node and sphere order, as a search over all pairs)
   Clearance out;
-  for (Index k = 0; k < nodes_.size(); ++k)
-    for (const PointContact& c : near[static_cast<size_t>(k)])
+  std::vector<PointContact> near;
+  for (Index k = 0; k < nodes_.size(); ++k) {
+    near.clear();
+    collision_->spheres_near_point(placed_, x.segment<3>(3 * nodes_[k]), out.distance, skip_link_, near);
+    for (const PointContact& c : near)
       if (c.distance.distance < out.distance) {
         out.distance = c.distance.distance;
         out.node = static_cast<int>(nodes_[k]);
         out.link = collision_->spheres()[static_cast<size_t>(c.sphere)].link;
       }
+  }
   return out;
 }
 

@@ -123,16 +123,64 @@ TEST(ClearanceBarrier, GripBodiesAreLeftOutAndClearanceIsTheClosestPair) {
   forward_kinematics(*f.robot, d, f.theta);
   const int tool = f.robot->link_index("tool"), fore = f.robot->link_index("fore");
   double best = 1e300;
+  int best_node = -1, best_link = -1;
   for (Index k = 0; k < f.nodes.size(); ++k)
     for (const auto& s : f.collision->spheres()) {
       if (s.link == tool || s.link == fore) continue;
-      best = std::min(best, (f.x.segment<3>(3 * f.nodes[k]) - point_position(d, s.link, s.center)).norm() - s.radius);
+      const double g = (f.x.segment<3>(3 * f.nodes[k]) - point_position(d, s.link, s.center)).norm() - s.radius;
+      if (g < best) {
+        best = g;
+        best_node = static_cast<int>(f.nodes[k]);
+        best_link = s.link;
+      }
     }
   const Clearance c = without_tool.clearance(f.x, f.theta);
   EXPECT_NEAR(c.distance, best, 1e-15);
+  EXPECT_EQ(c.node, best_node);
+  EXPECT_EQ(c.link, best_link);
   EXPECT_NE(c.link, tool);
   EXPECT_NE(c.link, fore);
   EXPECT_LT(c.distance, 0.0);
+}
+
+TEST(ClearanceBarrier, ClearanceIsTheClosestPairAmongManySpheres) {
+  // clustered links (more spheres than a cluster holds) and node clouds near, around and far from
+  // the arm: the search bounded by the closest pair so far finds the brute force's pair
+  const auto robot = std::make_shared<const RobotModel>(load_urdf_string(kArm));
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-0.15, 0.15), r(0.005, 0.04);
+  std::vector<CollisionSphere> spheres;
+  for (const char* link : {"base", "upper", "fore", "tool"})
+    for (int k = 0; k < 30; ++k) spheres.push_back({robot->link_index(link), Vec3(u(rng), u(rng), u(rng)), r(rng)});
+  const auto collision = std::make_shared<const CollisionModel>(*robot, spheres);
+  const VecX theta = (VecX(2) << 0.3, -0.4).finished();
+  RobotData d(*robot);
+  forward_kinematics(*robot, d, theta);
+  const int tool = robot->link_index("tool"), fore = robot->link_index("fore");
+  for (double spread : {0.1, 0.4, 2.0})
+    for (const Vec3& centre : {Vec3(0.3, 0.0, 0.1), Vec3(1.5, 1.0, 0.0)}) {
+      const int n = 60;
+      VecX x(3 * n);
+      for (int k = 0; k < n; ++k) x.segment<3>(3 * k) = centre + spread * Vec3(u(rng), u(rng), u(rng));
+      const VecXi nodes = VecXi::LinSpaced(n - 1, 1, n - 1);  // node 0 left out
+      const ClearanceBarrier b(robot, collision, nodes, n, {tool}, Barrier{1e4, 0.005, 0.0025});
+      double best = 1e300;
+      int best_node = -1, best_link = -1;
+      for (Index k = 0; k < nodes.size(); ++k)
+        for (const auto& s : spheres) {
+          if (s.link == tool || s.link == fore) continue;
+          const double g = (x.segment<3>(3 * nodes[k]) - point_position(d, s.link, s.center)).norm() - s.radius;
+          if (g < best) {
+            best = g;
+            best_node = static_cast<int>(nodes[k]);
+            best_link = s.link;
+          }
+        }
+      const Clearance c = b.clearance(x, theta);
+      EXPECT_NEAR(c.distance, best, 1e-15) << "spread " << spread;
+      EXPECT_EQ(c.node, best_node);
+      EXPECT_EQ(c.link, best_link);
+    }
 }
 
 TEST(ClearanceBarrier, BadInputIsNamed) {
