@@ -262,7 +262,9 @@ void bind_kinematics(nb::module_& m) {
       .def(
           "pair",
           [](const CollisionModel& c, int k) {
-            if (k < 0 || k >= c.num_pairs()) throw nb::index_error(("pair " + std::to_string(k) + " outside [0, " + std::to_string(c.num_pairs()) + ")").c_str());
+            if (k < 0 || k >= c.num_pairs())
+              throw nb::index_error(
+                  ("pair " + std::to_string(k) + " outside [0, " + std::to_string(c.num_pairs()) + ")").c_str());
             return c.pairs()[static_cast<size_t>(k)];
           },
           "k"_a, "The sphere indices (i, j) of pair k, without converting all pairs as .pairs does.")

@@ -180,6 +180,21 @@ def test_overlapping_arms_are_reported(yumi):
     assert {a.split("_")[1], b.split("_")[1]} == {"l", "r"} or "gripper" in a + b
 
 
+def test_closest_pair_is_the_smallest_distance_and_pairs_are_read_one_by_one(yumi):
+    q = yumi.configurations["reference"]
+    d = yumi.collision_distances(q)
+    k = int(np.argmin(d))
+    dist, a, b = yumi.closest_pair(q)
+    i, j = yumi.collision.pair(k)
+    assert dist == d[k] and (a, b) == (yumi.link_names[yumi.collision.spheres[i].link],
+                                       yumi.link_names[yumi.collision.spheres[j].link])
+    pairs = yumi.collision.pairs
+    assert [yumi.collision.pair(m) for m in (0, k, len(pairs) - 1)] == [pairs[0], pairs[k], pairs[-1]]
+    for bad in (-1, len(pairs)):
+        with pytest.raises(IndexError, match=f"pair {bad} outside"):
+            yumi.collision.pair(bad)
+
+
 def test_controller_order_round_trip(yumi):
     rng = np.random.default_rng(2)
     q = random_q(yumi, rng)
