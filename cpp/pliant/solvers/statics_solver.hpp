@@ -73,9 +73,9 @@ struct StaticsOptions {
   /// back-substitutions (LinearSolver::factorization_cost, which grows with the mesh): each
   /// conjugate-gradient iteration costs about one, and a step takes 1-30 of them. Measured on
   /// Fig. 5 (Levenberg-Marquardt), on and off: the bar of 93312 tets (cost 193) 37 % less CPU
-  /// time, 11664 tets (52) 10 % less; the default bar of 1458 tets (16) the same, the frame of
-  /// 4320 tets (22, Fig. 4, long trial moves) 10-24 % more. 0 takes them at any size; a large
-  /// value (or krylov_iterations = 0) never.
+  /// time, 11664 tets (52) 10 % less; the default bar of 1458 tets (16) 1.64x the CPU time
+  /// (1.00 factorizations per iteration against 1.57), the frame of 4320 tets (22, Fig. 4, long
+  /// trial moves) 1.58x. 0 takes them at any size; a large value (or krylov_iterations = 0) never.
   double krylov_min_cost = 40.0;
   /// Keep the exact factorizations at two states where one was made (converged solutions,
   /// factorize_exact_hessian) in two factors: a new factorization goes into the factor not in
