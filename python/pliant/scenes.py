@@ -199,7 +199,9 @@ class Scene:
     def _surface_nodes(self) -> np.ndarray:
         # the mesh's boundary nodes, found once per mesh (validate asks at every check)
         if self._surface is None or self._surface[0] is not self.mesh:
-            self._surface = (self.mesh, np.unique(np.asarray(self.mesh.boundary_faces()).reshape(-1)))
+            nodes = np.unique(np.asarray(self.mesh.boundary_faces()).reshape(-1))
+            nodes.setflags(write=False)  # shared by every caller
+            self._surface = (self.mesh, nodes)
         return self._surface[1]
 
     def stability_barrier(self, threshold: float, stiffness: float | None = None) -> control.StabilityBarrier:

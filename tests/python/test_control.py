@@ -174,6 +174,20 @@ def test_objective_terms_match_finite_differences(scene, bent_theta, near_limits
     np.testing.assert_allclose(H, fd, atol=1e-6 * np.abs(fd).max())
 
 
+def test_collision_barrier_changed_in_place_takes_effect_at_once(scene, bent_theta):
+    # the term keeps its active pairs for the last joint angles: a barrier edited through the
+    # binding (term.barrier is the term's own) must not be answered from them
+    term = scene.collision_barrier(control.Barrier(10.0, 0.002, 0.001))
+    x = np.zeros(3 * scene.mesh.num_nodes)
+    d = scene.robot.collision_distances(bent_theta)
+    assert d.min() > 0.005  # no pair within the 2 mm activation: inactive
+    assert term.value(x, bent_theta) == 0.0
+    term.barrier.activation, term.barrier.smoothing = 0.15, 0.05
+    fresh = scene.collision_barrier(control.Barrier(10.0, 0.15, 0.05))
+    assert term.value(x, bent_theta) == fresh.value(x, bent_theta) > 0.0
+    np.testing.assert_array_equal(term.gradients(x, bent_theta)[1], fresh.gradients(x, bent_theta)[1])
+
+
 def test_collision_barrier_gradient_and_gauss_newton_hessian(scene, bent_theta):
     """Active for most joints (a wide activation); the theta-Hessian is Gauss-Newton,
     sum_p b''(d_p) grad d_p grad d_p^T, and with the left-out sum_p b'(d_p) hess d_p it is the
@@ -790,17 +804,24 @@ def test_bench_timing_leaves_the_preparation_out_of_every_clock():
     # back at its start (here a 0.4 s CPU burn; the call burns 0.02 s)
     from pliant.bench_control import timed
 
-    def burn(seconds):
-        end = time.process_time() + seconds
-        while time.process_time() < end:
+    def burn(seconds):  # of this thread's CPU time
+        end = time.thread_time() + seconds
+        while time.thread_time() < end:
             pass
 
-    seen = []
-    r, wall, cpu, own = timed(lambda ready: seen.append(ready) or burn(0.02) or "result", 2,
-                              lambda: burn(0.4) or "ready")
+    seen, prepared = [], []
+
+    def prepare():
+        w0 = time.perf_counter()
+        burn(0.4)
+        prepared.append(time.perf_counter() - w0)
+        return "ready"
+
+    r, wall, cpu, own = timed(lambda ready: seen.append(ready) or burn(0.02) or "result", 2, prepare)
     assert seen == ["ready", "ready"] and r == "result"
-    assert 0.02 <= cpu < 0.2 and 0.02 <= own < 0.2, (cpu, own)
-    assert 0.02 <= wall < 0.4, wall  # the call's own, however loaded the machine
+    assert 0.02 <= own < 0.2 and 0.019 <= cpu < 0.2, (cpu, own)  # (the two clocks differ by microseconds)
+    # the call's own: a twentieth of the preparation's CPU, so under any load less than its wall
+    assert 0.02 <= wall < min(prepared), (wall, prepared)
 
 
 def test_bench_control_rows_give_cpu_time_factorizations_and_the_physical_limit():

@@ -26,11 +26,13 @@ VecX CollisionBarrier::distances(const VecX& theta) const {
 }
 
 const CollisionBarrier::Active& CollisionBarrier::active_at(const VecX& theta, bool gradients) const {
-  if (!(active_.theta.size() == theta.size() && active_.theta == theta)) {
+  // (the barrier can be changed in place through the bindings: its activation is part of the key)
+  if (!(active_.theta.size() == theta.size() && active_.theta == theta && active_.activation == barrier_.activation)) {
     place_robot(theta);
     // the barrier is zero beyond its activation distance: only the near pairs count
     active_.near = collision_->contacts_within(data_, barrier_.activation);
     active_.theta = theta;
+    active_.activation = barrier_.activation;
     active_.has_gradients = false;
   }
   if (gradients && !active_.has_gradients) {

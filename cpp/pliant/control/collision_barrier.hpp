@@ -32,10 +32,11 @@ class CollisionBarrier final : public ObjectiveTerm {
 
  private:
   // The pairs within the activation distance at theta, and (gradients) the gradient of each
-  // one's distance in its row: kept for the last theta, which an optimizer asks about up to three
+  // one's distance in its row: kept for the last theta and activation, which an optimizer asks about up to three
   // times (a trial's value, then the gradient and the Hessian once it is accepted).
   struct Active {
     VecX theta;
+    double activation = 0.0;  // the barrier's, when they were found
     std::vector<SphereContact> near;
     bool has_gradients = false;
     MatX gradients;

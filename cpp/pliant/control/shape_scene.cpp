@@ -480,6 +480,7 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
   const VecX at = here.gradient.size() > 0 ? here.gradient : problem_->gradient(x_);
   for (int halving = 0; halving <= 10; ++halving, h *= 0.5) {
     // the gradient at a state with an inverted element is NaN, which is the admissibility test
+    // (a non-finite force for any other reason is no probe either)
     grips_.set_theta(theta_ + h * dtheta);
     VecX second = problem_->gradient(x_ + h * path.velocity);
     if (!second.allFinite()) continue;
@@ -491,7 +492,8 @@ EquilibriumPath ShapeScene::path_derivatives(ConstRef<VecX> dtheta, double h) {
     path.acceleration = solver_->solve_with_hessian(second * (-1.0 / (h * h))).col(0);
     return path;
   }
-  throw std::runtime_error("ShapeScene.path_derivatives: every step along dtheta inverts an element");
+  throw std::runtime_error(
+      "ShapeScene.path_derivatives: every step along dtheta inverts an element (or gives a non-finite force)");
 }
 
 MatX ShapeScene::finite_difference_sensitivity(double h) {

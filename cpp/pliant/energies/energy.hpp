@@ -21,7 +21,7 @@ class Energy {
   virtual std::string name() const = 0;
   /// E(x); +infinity where the term is not defined (e.g. an inverted element).
   virtual double value(const VecX& x) const = 0;
-  /// g += dE/dx; g all NaN where the term is not defined (value +infinity).
+  /// g += dE/dx; g all NaN where the term is undefined at x (an inverted element).
   virtual void add_gradient(const VecX& x, VecX& g) const = 0;
   /// H += d2E/dx2 (upper triangle), each element block projected to PSD when project_psd.
   virtual void add_hessian(const VecX& x, BlockAssembler& H, bool project_psd) const = 0;

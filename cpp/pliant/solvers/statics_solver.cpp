@@ -239,13 +239,21 @@ bool StaticsSolver::factorize_current(const VecX& x, bool project, StaticsSummar
 
 StaticsSummary StaticsSolver::solve(ConstRef<MatX3> start) {
   PLIANT_CHECK_SIZE(start.rows(), problem_->mesh().num_nodes(), "StaticsSolver.solve: rows of start");
+  // a rejected start loses nothing: the positions, and the factorization as current as it was
+  // there (kept or not), which solve() refuses it before touching
+  ensure_pattern();  // (a new pattern drops the factorization whatever the start)
   const VecX keep = x_;
+  const bool current = factor_current_, adoptable = adoptable_;
+  VecX gradient = last_gradient_;
   x_ = flatten(start);
   moved();
   StaticsSummary s = solve();
-  if (s.status == StaticsStatus::INVALID_START) {  // a rejected start loses nothing
+  if (s.status == StaticsStatus::INVALID_START) {
     x_ = keep;
     moved();
+    factor_current_ = factor_current_ || current;
+    adoptable_ = adoptable;
+    last_gradient_ = std::move(gradient);
   }
   return s;
 }

@@ -148,6 +148,7 @@ TEST(ObjectiveDerivatives, CollisionBarrierKeepsNothingStaleBetweenJointAngles) 
     const CollisionBarrier fresh = h.make();
     (void)kept.distances(far);
     const double v = kept.value(b.x, q);
+    (void)kept.distances(far);  // the kinematics elsewhere between the pairs and their gradients
     const VecX g = term_theta_gradient(kept, b.x, q);
     const MatX H = term_theta_hessian(kept, q);
     EXPECT_EQ(kept.value(b.x, q), v);

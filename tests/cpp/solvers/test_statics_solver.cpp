@@ -39,6 +39,13 @@ struct BarScene {
   }
 };
 
+// the default options, with keep_factorization as given
+StaticsOptions keeping(bool keep) {
+  StaticsOptions o;
+  o.keep_factorization = keep;
+  return o;
+}
+
 TEST(StaticsSolver, BarUnderGravityConvergesWithoutNaN) {
   BarScene scene;
   StaticsSolver solver(scene.problem);
@@ -551,9 +558,7 @@ TEST(StaticsSolver, KeptFactorizationIsTakenBackOnReturningToItsState) {
   }
   // switched off, a return costs a factorization as before
   BarScene scene({10, 2, 2});
-  StaticsOptions off;
-  off.keep_factorization = false;
-  StaticsSolver solver(scene.problem, off);
+  StaticsSolver solver(scene.problem, keeping(false));
   ASSERT_TRUE(solver.solve().converged());
   const VecX x0 = solver.positions();
   MatX3 lifted = scene.anchor_rest;
@@ -565,20 +570,31 @@ TEST(StaticsSolver, KeptFactorizationIsTakenBackOnReturningToItsState) {
 }
 
 TEST(StaticsSolver, InvertedStartIsAStatusAndLosesNothing) {
-  BarScene scene({10, 2, 2});
-  StaticsSolver solver(scene.problem);
-  ASSERT_TRUE(solver.solve().converged());
-  const VecX solved = solver.positions();
-  MatX3 bad = as_positions(solved);
-  bad.row(scene.mesh->tets()(5, 0)) += Eigen::RowVector3d(0.05, 0.05, 0.05);
-  const StaticsSummary s = solver.solve(bad);
-  EXPECT_EQ(s.status, StaticsStatus::INVALID_START);
-  EXPECT_NE(s.message.find("inverted"), std::string::npos) << s.message;
-  EXPECT_EQ(solver.positions(), solved);
-  MatX3 nan = as_positions(solved);
-  nan(3, 1) = std::nan("");
-  EXPECT_EQ(solver.solve(nan).status, StaticsStatus::INVALID_START);
-  EXPECT_THROW(solver.set_positions(bad), std::invalid_argument);
+  // nothing: the positions, nor the exact factorization held there, kept in two factors or not
+  // (a trial's inverted prediction is refused this way, and the solve goes on from the state)
+  for (bool keep : {true, false}) {
+    BarScene scene({10, 2, 2});
+    StaticsSolver solver(scene.problem, keeping(keep));
+    ASSERT_TRUE(solver.solve().converged());
+    const VecX solved = solver.positions();
+    ASSERT_TRUE(solver.has_exact_factorization());
+    MatX3 bad = as_positions(solved);
+    bad.row(scene.mesh->tets()(5, 0)) += Eigen::RowVector3d(0.05, 0.05, 0.05);
+    const StaticsSummary s = solver.solve(bad);
+    EXPECT_EQ(s.status, StaticsStatus::INVALID_START);
+    EXPECT_NE(s.message.find("inverted"), std::string::npos) << s.message;
+    EXPECT_EQ(solver.positions(), solved);
+    EXPECT_TRUE(solver.has_exact_factorization()) << "keep_factorization " << keep;
+    MatX3 nan = as_positions(solved);
+    nan(3, 1) = std::nan("");
+    EXPECT_EQ(solver.solve(nan).status, StaticsStatus::INVALID_START);
+    EXPECT_TRUE(solver.has_exact_factorization());
+    EXPECT_THROW(solver.set_positions(bad), std::invalid_argument);
+    // and the solve from there starts with the factorization it held
+    const StaticsSummary again = solver.solve();
+    EXPECT_TRUE(again.converged());
+    EXPECT_EQ(again.factorizations, 0) << "keep_factorization " << keep;
+  }
 }
 
 TEST(StaticsSolver, UnheldObjectFailsAsAStatusWithFinitePositions) {
