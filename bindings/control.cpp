@@ -651,6 +651,8 @@ void bind_control(nb::module_& m) {
       .def_ro("time", &ControllerState::time, "controller seconds at which the path was at theta")
       .def_ro("status", &ControllerState::status)
       .def_ro("active_constraint", &ControllerState::active_constraint)
+      .def_ro("branch_blocked", &ControllerState::branch_blocked,
+              "settled on the path's branch after arrivals on others gained nothing")
       .def_ro("status_text", &ControllerState::status_text)
       .def_ro("moving", &ControllerState::moving)
       .def_ro("target_version", &ControllerState::target_version)
@@ -691,7 +693,7 @@ void bind_control(nb::module_& m) {
       .def("state", &InteractiveController::state, nb::call_guard<nb::gil_scoped_release>())
       .def("history", &InteractiveController::history, nb::call_guard<nb::gil_scoped_release>())
       .def("restore", &InteractiveController::restore, "theta"_a, "x"_a, "nodes"_a, "targets"_a, "centerline"_a,
-           "settled"_a = false)
+           "settled"_a = false, "branch_blocked"_a = false)
       .def("set_parameters", &InteractiveController::set_parameters, "parameters"_a, "observed_theta"_a = VecX(),
            "observed_x"_a = VecX(),
            "Stage new model parameters (applied between iterations: the object re-solved at the published\n"

@@ -418,19 +418,22 @@ class Controller:
         else:
             self.centerline.clear()
 
-    def restore(self, theta, x, targets: dict | None = None, centerline=None, settled: bool = False) -> None:
+    def restore(self, theta, x, targets: dict | None = None, centerline=None, settled: bool = False,
+                branch_blocked: bool = False) -> None:
         """Go back to a state seen before (undo): the node targets ({node: (3,) m}) and the
         centre-line ((p, 3) m, or None) it had, and the optimizer restarted from (theta, x), the
         equilibrium seen then. The published path moves there within its limits. ``settled``:
         the controller had settled in that state; it then settles there again without optimizing,
-        so the object is as it was seen."""
+        so the object is as it was seen. ``branch_blocked``: that settled state was blocked on the
+        path's branch (``state.branch_blocked``), and its status says so again."""
         targets = {} if targets is None else targets
         nodes = np.fromiter((int(k) for k in targets), dtype=np.int64, count=len(targets))
         pts = np.array([np.asarray(targets[int(k)], dtype=np.float64).reshape(3) for k in nodes]).reshape(-1, 3)
         curve = np.zeros((0, 3)) if centerline is None else np.ascontiguousarray(centerline, dtype=np.float64).reshape(-1, 3)
         with self._targets_lock:
             self._core.restore(np.asarray(theta, dtype=np.float64).reshape(-1),
-                               np.ascontiguousarray(x, dtype=np.float64).reshape(-1), nodes, pts, curve, bool(settled))
+                               np.ascontiguousarray(x, dtype=np.float64).reshape(-1), nodes, pts, curve, bool(settled),
+                               bool(branch_blocked))
             self._targets = {int(k): p.copy() for k, p in zip(nodes, pts)}
 
     def set_parameters(self, parameters: SceneParameters, observed=None) -> None:

@@ -291,6 +291,23 @@ def test_bad_curves_are_refused_and_change_nothing(scene):
     np.testing.assert_allclose(after.theta, before.theta)
 
 
+def test_a_settled_restore_shows_what_blocked_it(scene):
+    # undo of a state settled blocked on the path's branch says so again (it said only "reach"
+    # before, so the status differed from the one seen); without the flag it is plain reach
+    node = scene.nearest_node(scene.positions.mean(axis=0))
+    theta, x = scene.theta.copy(), scene.positions.copy()
+    far = scene.positions[node] + [0.8, 0.0, 0.0]
+    for blocked, text, active in ((True, "best reachable (another equilibrium branch)", control.ActiveConstraint.BRANCH),
+                                  (False, "best reachable (reach)", control.ActiveConstraint.REACH)):
+        ctl = control.Controller(scene)
+        ctl.restore(theta, x, {node: far}, settled=True, branch_blocked=blocked)
+        with ctl:
+            assert ctl.wait_settled(30.0)
+            st = ctl.state
+        assert (st.status_text, st.branch_blocked, st.active_constraint) == (text, blocked, active)
+        np.testing.assert_array_equal(st.theta, theta)  # shown as it was: no optimizer step
+
+
 def test_an_edit_staged_with_a_settled_restore_is_optimized_for(scene):
     # undo of a settled state, then at once a new target: if the thread takes both together it
     # must optimize for the target, not show the restored state as settled on it (staged before

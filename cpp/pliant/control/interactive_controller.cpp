@@ -187,7 +187,8 @@ void InteractiveController::set_centerline(ConstRef<MatX3> curve) {
 }
 
 void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes,
-                                    ConstRef<MatX3> targets, ConstRef<MatX3> centerline, bool settled) {
+                                    ConstRef<MatX3> targets, ConstRef<MatX3> centerline, bool settled,
+                                    bool branch_blocked) {
   const RobotModel& robot = scene_->robot();
   PLIANT_CHECK_SIZE(theta.size(), robot.nq(), "InteractiveController.restore: size of theta");
   PLIANT_CHECK_SIZE(x.size(), 3 * scene_->mesh().num_nodes(), "InteractiveController.restore: size of x");
@@ -211,7 +212,7 @@ void InteractiveController::restore(ConstRef<VecX> theta, ConstRef<VecX> x, Cons
     staged_centerline_set_ = true;
     staged_centerline_ = centerline;
   }
-  staged_restore_ = Restore{theta, x, settled};
+  staged_restore_ = Restore{theta, x, settled, settled && branch_blocked};
   ++staged_version_;
   wake_cv_.notify_all();
 }
@@ -595,6 +596,7 @@ void InteractiveController::run() {
     bool done = false;       // the optimizer found nothing more to improve for these targets
     bool parked = false;     // restoring a state: the optimizer waits for the path to get there
     bool restored_settled = false;  // and that state was one the controller had settled in
+    bool restored_branch = false;   // blocked on the path's branch there
     bool checked = false;    // the branch check of the current arrival was made
     long iterations = 0, interrupted = 0, snaps = 0, path_failures = 0, retraced = 0, unplanned = 0;
     long parameter_updates = 0;
@@ -726,6 +728,7 @@ void InteractiveController::run() {
           started = opt->start(problem, restore->theta);
           parked = true;
           restored_settled = restore->settled;
+          restored_branch = restore->branch_blocked;
         } else {
           parked = false;
           bound_to_path();
@@ -823,6 +826,7 @@ void InteractiveController::run() {
           // a state the controller had settled in is shown as it was; any other, or one the
           // object did not come back to, the optimizer confirms (or improves)
           done = restored_settled && !snapped;
+          branch_blocked = done && restored_branch;  // as it was, what blocked it included
           stall.clear();
         }
       }
@@ -868,6 +872,7 @@ void InteractiveController::run() {
         s.status_text = to_string(s.status);
       } else {
         classify(s, s.theta, path_blocked, branch_blocked);
+        s.branch_blocked = branch_blocked;
       }
       {
         std::lock_guard<std::mutex> lock(state_mutex_);

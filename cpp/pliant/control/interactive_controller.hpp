@@ -118,6 +118,9 @@ struct ControllerState {
   double time = 0.0;          ///< controller seconds since start() at which the path was at theta
   ControlStatus status = ControlStatus::IDLE;
   ActiveConstraint active_constraint = ActiveConstraint::NONE;
+  /// Settled on the path's branch after arrivals on others gained nothing (the status text says
+  /// "another equilibrium branch"; active_constraint is BRANCH unless a limit or collision is).
+  bool branch_blocked = false;
   /// One line: the status word and, for best reachable, what is active (e.g.
   /// "best reachable (joint limit: yumi_joint_2_l)").
   std::string status_text = "idle";
@@ -199,10 +202,11 @@ class InteractiveController {
   /// `settled`: the state was one the controller had settled in (converged or best reachable);
   /// once there it settles again without optimizing, so the object is as the user saw it (an
   /// optimizer stopped by the stall rule would otherwise creep on from it). Otherwise the
-  /// optimizer goes on from it on its targets.
+  /// optimizer goes on from it on its targets. `branch_blocked`: that settled state was blocked
+  /// on the path's branch (ControllerState::branch_blocked), which its status then says again.
   /// @throws std::invalid_argument for bad sizes, a theta outside the limits or an x not admissible.
   void restore(ConstRef<VecX> theta, ConstRef<VecX> x, ConstRef<VecXi> nodes, ConstRef<MatX3> targets,
-               ConstRef<MatX3> centerline, bool settled = false);
+               ConstRef<MatX3> centerline, bool settled = false, bool branch_blocked = false);
 
   /// Change the scene's model parameters (material, grip stiffness, grip offsets: e.g. fitted to
   /// observations of the real object while the controller runs, pliant.calibrate.ClosedLoop).
@@ -254,6 +258,7 @@ class InteractiveController {
   struct Restore {
     VecX theta, x;
     bool settled = false;  // a state the controller had settled in (restore)
+    bool branch_blocked = false;  // and it was blocked on the path's branch there
   };
   void run();
   // after staging an edit (under staged_mutex_): mark it for the thread, and wake it

@@ -54,6 +54,7 @@ class Edit:
     x: np.ndarray
     settled: bool = False  #: the controller had settled there: undo shows it as it was
     parameters_version: int = 0  #: the model it was settled under (parameter updates applied)
+    branch_blocked: bool = False  #: settled there blocked on the path's branch (its status said so)
 
 
 @dataclass
@@ -309,7 +310,7 @@ class ShapingSession:
         return Edit(self._mode, {k: v.copy() for k, v in self._targets.items()},
                     None if self._control_points is None else self._control_points.copy(),
                     np.array(st.theta, dtype=np.float64), np.array(st.x, dtype=np.float64), settled,
-                    int(st.parameters_version))
+                    int(st.parameters_version), bool(st.branch_blocked))
 
     def _checkpoint(self) -> None:
         self._undo.append(self._snapshot())
@@ -449,7 +450,7 @@ class ShapingSession:
             # settled under another model (a ClosedLoop update since): the optimizer confirms it
             settled = e.settled and e.parameters_version == self._ctl.state.parameters_version
             self._ctl.restore(e.theta, e.x, self._targets, curve if curve is not None and len(curve) else None,
-                              settled=settled)
+                              settled=settled, branch_blocked=settled and e.branch_blocked)
             self._changed()
             return True
 
