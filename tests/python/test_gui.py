@@ -755,8 +755,13 @@ def test_error_plot_shades_the_edits(browser_app):
     updates = app.plot_updates
     assert wait_for(lambda: app.plot_updates > updates + 1, 10), "the error plot is not redrawn"
     time.sleep(0.5)  # the browser shows the new image
-    box = page.evaluate("""() => { const img = [...document.querySelectorAll('img')].find(i => i.naturalWidth === 360);
-                                   const r = img.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }""")
+    # the plot's image, once the browser has one loaded (it swaps the element at each redraw)
+    find_plot = """() => { const img = [...document.querySelectorAll('img')].find(i => i.naturalWidth === 360);
+                           if (!img) return null;
+                           const r = img.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }"""
+    found = []
+    assert wait_for(lambda: found.append(page.evaluate(find_plot)) or found[-1] is not None, 10), "no plot image"
+    box = found[-1]
     img = screenshot(page)
     x0, y0, x1, y1 = (int(round(v)) for v in box)
     assert shade_columns(img[y0:y1, x0:x1]) >= 3
